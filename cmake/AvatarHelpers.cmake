@@ -1,0 +1,46 @@
+# avatar_library(NAME SRCS ... [HDRS ...] DEPS ...) and avatar_test(NAME SRCS ... DEPS ...).
+# Libraries are static; tests are GoogleTest binaries registered with CTest.
+include(CMakeParseArguments)
+
+function(avatar_library name)
+  cmake_parse_arguments(A "" "" "SRCS;DEPS;PUBLIC_DEFS" ${ARGN})
+  add_library(${name} STATIC ${A_SRCS})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  target_link_libraries(${name} PUBLIC ${A_DEPS})
+  if(A_PUBLIC_DEFS)
+    target_compile_definitions(${name} PUBLIC ${A_PUBLIC_DEFS})
+  endif()
+endfunction()
+
+# Tests run from the source root so they can find tests/data; AVATAR_SOURCE_DIR is also
+# compiled in for tests that need absolute paths.
+function(avatar_test name)
+  cmake_parse_arguments(A "" "TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
+  if(NOT AVATAR_BUILD_TESTS)
+    return()
+  endif()
+  add_executable(${name} ${A_SRCS})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  target_compile_definitions(${name} PRIVATE AVATAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             AVATAR_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  target_link_libraries(${name} PRIVATE ${A_DEPS} GTest::gmock GTest::gtest_main)
+  add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  if(NOT A_TIMEOUT)
+    set(A_TIMEOUT 300)
+  endif()
+  set_tests_properties(${name} PROPERTIES TIMEOUT ${A_TIMEOUT})
+  if(A_LABELS)
+    set_tests_properties(${name} PROPERTIES LABELS "${A_LABELS}")
+  endif()
+endfunction()
+
+function(avatar_benchmark name)
+  cmake_parse_arguments(A "" "" "SRCS;DEPS" ${ARGN})
+  if(NOT AVATAR_BUILD_BENCHMARKS)
+    return()
+  endif()
+  add_executable(${name} ${A_SRCS})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  target_compile_definitions(${name} PRIVATE AVATAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(${name} PRIVATE ${A_DEPS} benchmark::benchmark)
+endfunction()
