@@ -24,6 +24,9 @@ if(AVATAR_BUILD_TESTS)
   enable_testing()
 endif()
 
+# Folders to leave out of the build (development only), e.g. -DAVATAR_SKIP_DIRS=common/deepfake
+set(AVATAR_SKIP_DIRS "" CACHE STRING "Library folders to leave out (development only)")
+
 # Every folder below is one library (one CMake target) with its tests beside it.
 add_subdirectory(proto)
 foreach(dir
@@ -40,6 +43,7 @@ foreach(dir
     common/gltf
     common/deepfake
     services/stage
+    services/storage
     services/ingestion
     services/training
     services/appearance
@@ -49,7 +53,7 @@ foreach(dir
     clients/cpp
     clients/avatarctl
     tests)
-  if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt")
+  if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt" AND NOT dir IN_LIST AVATAR_SKIP_DIRS)
     add_subdirectory(${dir})
   endif()
 endforeach()

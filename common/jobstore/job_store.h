@@ -52,10 +52,13 @@ class JobStore {
   // NOT_FOUND if missing.
   virtual absl::Status Delete(absl::string_view kind, absl::string_view id,
                               absl::string_view tenant) = 0;
-  // Records of one tenant, newest first, paged. page_size in [1, 1000].
+  // Records of one tenant, newest first, paged. page_size in [1, 1000]. As in Get, an empty
+  // `tenant` means any tenant (internal use only). A page token is opaque and only valid for
+  // the same kind and tenant (INVALID_ARGUMENT otherwise).
   virtual absl::StatusOr<RecordPage> List(absl::string_view kind, absl::string_view tenant,
                                           int page_size, absl::string_view page_token) = 0;
-  // All records of `kind` whose state is one of `states`, any tenant (for resume on start).
+  // All records of `kind` whose state is one of `states`, any tenant (for resume on start),
+  // newest first.
   virtual absl::StatusOr<std::vector<Record>> ListByState(
       absl::string_view kind, const std::vector<std::string>& states) = 0;
 };

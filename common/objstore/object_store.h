@@ -94,6 +94,16 @@ class ObjectStore {
 // backend metadata). INVALID_ARGUMENT with the reason otherwise.
 absl::Status ValidateKey(absl::string_view key);
 
+// Evaluates options.if_generation_match against the object's current generation (0 when it
+// does not exist): OK, or FAILED_PRECONDITION naming the key and both generations. Shared
+// by backends so every one reports a lost race the same way.
+absl::Status CheckGenerationMatch(absl::string_view key, int64_t current_generation,
+                                  const WriteOptions& options);
+
+// Checks List() arguments the same way in every backend: `prefix` is empty or at most 1024
+// bytes of key characters and '/'; page_size > 0. INVALID_ARGUMENT with the reason otherwise.
+absl::Status ValidateListArgs(absl::string_view prefix, int page_size);
+
 }  // namespace avatar
 
 #endif  // AVATAR_COMMON_OBJSTORE_OBJECT_STORE_H_

@@ -1,0 +1,17 @@
+# Deepfake network of METHOD.md §3: libtorch models, trainer, inference, latent analysis.
+# Only networks.cc, ops.cc, trainer.cc, model.cc (and ops_test.cc) include <torch/torch.h>;
+# the public headers (options.h, trainer.h, model.h, latent_analysis.h) are torch-free.
+avatar_library(avatar_deepfake
+  SRCS options.cc networks.cc ops.cc storage_io.cc trainer.cc model.cc latent_analysis.cc
+  DEPS avatar_util avatar_torch ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor
+       absl::strings absl::str_format absl::time)
+
+avatar_test(deepfake_ops_test SRCS ops_test.cc DEPS avatar_deepfake TIMEOUT 120)
+avatar_test(deepfake_trainer_test SRCS trainer_test.cc DEPS avatar_deepfake TIMEOUT 180)
+avatar_test(deepfake_latent_analysis_test SRCS latent_analysis_test.cc DEPS avatar_deepfake
+            TIMEOUT 60)
+avatar_test(deepfake_quality_test SRCS quality_test.cc DEPS avatar_deepfake TIMEOUT 300)
+
+# Speed: training it/s, matmul peak / MFU, inference latency (see bench_compare.sh for the
+# side-by-side run against bench_train.py).
+avatar_benchmark(deepfake_bench SRCS deepfake_bench.cc DEPS avatar_deepfake)

@@ -1,0 +1,65 @@
+// Helpers every JobStore backend shares so they behave identically: record validation,
+// the opaque List page token, page_size checks and the store clock.
+#ifndef AVATAR_COMMON_JOBSTORE_JOB_STORE_UTIL_H_
+#define AVATAR_COMMON_JOBSTORE_JOB_STORE_UTIL_H_
+
+#include <cstdint>
+#include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
+#include "common/jobstore/job_store.h"
+
+namespace avatar {
+
+// Limits on the indexed columns (bytes). data may be up to kMaxRecordDataBytes.
+inline constexpr size_t kMaxRecordKindBytes = 64;
+inline constexpr size_t kMaxRecordFieldBytes = 256;  // id, tenant, alt_key, state
+inline constexpr size_t kMaxRecordDataBytes = 64 << 20;
+inline constexpr int kMaxListPageSize = 1000;
+
+// Create(): kind and id non-empty; kind, id, tenant, alt_key and state within limits and
+// free of control characters; data within kMaxRecordDataBytes. INVALID_ARGUMENT otherwise.
+absl::Status ValidateRecordForCreate(const Record& record);
+// Update(): kind and id non-empty, version >= 1, state/data within limits.
+absl::Status ValidateRecordForUpdate(const Record& record);
+// INVALID_ARGUMENT unless page_size is in [1, kMaxListPageSize].
+absl::Status ValidateListPageSize(int page_size);
+
+// The position after the last record of a List page: records sort by (create_time_us desc,
+// id desc), so the next page holds those strictly "older" than this.
+struct ListCursor {
+  int64_t create_time_us = 0;
+  std::string id;
+};
+// Opaque (web-safe base64) token naming the cursor and the (kind, tenant) it belongs to.
+std::string EncodePageToken(absl::string_view kind, absl::string_view tenant,
+                            const ListCursor& cursor);
+// INVALID_ARGUMENT if the token is malformed or was issued for another kind/tenant.
+absl::StatusOr<ListCursor> DecodePageToken(absl::string_view token, absl::string_view kind,
+                                           absl::string_view tenant);
+// True if `record` comes strictly after `cursor` in List order.
+bool IsAfterCursor(const Record& record, const ListCursor& cursor);
+
+// ABORTED status for a failed compare-and-set, naming both versions.
+absl::Status VersionConflictError(absl::string_view kind, absl::string_view id,
+                                  int64_t stored_version, int64_t expected_version);
+
+// Wall-clock microseconds that strictly increase across calls on one object, even if the
+// system clock steps back or two calls land in the same microsecond: List order (create
+// time) is then deterministic within a store.
+class StoreClock {
+ public:
+  int64_t NextMicros();
+
+ private:
+  absl::Mutex mu_;
+  int64_t last_us_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+}  // namespace avatar
+
+#endif  // AVATAR_COMMON_JOBSTORE_JOB_STORE_UTIL_H_

@@ -1,0 +1,169 @@
+# Kubernetes deployment of the distributed mode: one coordinator (StatefulSet: owns the
+# object + job stores on its volume) and one Deployment per worker type.
+#   kubectl create secret generic avatar-internal --from-literal=token="$(openssl rand -hex 24)"
+#   kubectl apply -f deploy/k8s/avatar.yaml
+# Only the coordinator's Service is meant for clients; put TLS (--tls_cert/--tls_key) and
+# --auth_tokens on it before exposing it beyond the cluster.
+apiVersion: v1
+kind: Service
+metadata: {name: avatar-coordinator}
+spec:
+  selector: {app: avatar-coordinator}
+  ports: [{name: grpc, port: 50051}]
+---
+apiVersion: apps/v1
+kind: StatefulSet
+metadata: {name: avatar-coordinator}
+spec:
+  serviceName: avatar-coordinator
+  replicas: 1
+  selector: {matchLabels: {app: avatar-coordinator}}
+  template:
+    metadata: {labels: {app: avatar-coordinator}}
+    spec:
+      terminationGracePeriodSeconds: 120   # SIGTERM lets the running stage checkpoint
+      containers:
+        - name: avatard
+          image: avatard:latest
+          args:
+            - --mode=coordinator
+            - --listen=0.0.0.0:50051
+            - --peers=ingestion=avatar-ingestion:50051,training=avatar-training:50051,appearance=avatar-appearance:50051,motion=avatar-motion:50051
+            - --internal_token_file=/secrets/token
+          ports: [{containerPort: 50051}]
+          readinessProbe: {grpc: {port: 50051}}
+          volumeMounts:
+            - {name: data, mountPath: /data}
+            - {name: internal, mountPath: /secrets, readOnly: true}
+      volumes:
+        - name: internal
+          secret: {secretName: avatar-internal}
+  volumeClaimTemplates:
+    - metadata: {name: data}
+      spec:
+        accessModes: [ReadWriteOnce]
+        resources: {requests: {storage: 100Gi}}
+---
+apiVersion: v1
+kind: Service
+metadata: {name: avatar-ingestion}
+spec:
+  selector: {app: avatar-ingestion}
+  ports: [{name: grpc, port: 50051}]
+---
+apiVersion: apps/v1
+kind: Deployment
+metadata: {name: avatar-ingestion}
+spec:
+  replicas: 1
+  selector: {matchLabels: {app: avatar-ingestion}}
+  template:
+    metadata: {labels: {app: avatar-ingestion}}
+    spec:
+      terminationGracePeriodSeconds: 120
+      containers:
+        - name: avatard
+          image: avatard:latest
+          args: [--mode=ingestion, --listen=0.0.0.0:50051, --storage=avatar-coordinator:50051,
+                 --internal_token_file=/secrets/token]
+          ports: [{containerPort: 50051}]
+          readinessProbe: {grpc: {port: 50051}}
+          resources: {requests: {cpu: "2", memory: 4Gi}}
+          volumeMounts:
+            - {name: internal, mountPath: /secrets, readOnly: true}
+      volumes:
+        - name: internal
+          secret: {secretName: avatar-internal}
+---
+apiVersion: v1
+kind: Service
+metadata: {name: avatar-training}
+spec:
+  selector: {app: avatar-training}
+  ports: [{name: grpc, port: 50051}]
+---
+apiVersion: apps/v1
+kind: Deployment
+metadata: {name: avatar-training}
+spec:
+  replicas: 1
+  selector: {matchLabels: {app: avatar-training}}
+  template:
+    metadata: {labels: {app: avatar-training}}
+    spec:
+      terminationGracePeriodSeconds: 120
+      containers:
+        - name: avatard
+          image: avatard:latest
+          args: [--mode=training, --listen=0.0.0.0:50051, --storage=avatar-coordinator:50051,
+                 --internal_token_file=/secrets/token]
+          ports: [{containerPort: 50051}]
+          readinessProbe: {grpc: {port: 50051}}
+          resources: {requests: {cpu: "8", memory: 16Gi}}
+          volumeMounts:
+            - {name: internal, mountPath: /secrets, readOnly: true}
+      volumes:
+        - name: internal
+          secret: {secretName: avatar-internal}
+---
+apiVersion: v1
+kind: Service
+metadata: {name: avatar-appearance}
+spec:
+  selector: {app: avatar-appearance}
+  ports: [{name: grpc, port: 50051}]
+---
+apiVersion: apps/v1
+kind: Deployment
+metadata: {name: avatar-appearance}
+spec:
+  replicas: 1
+  selector: {matchLabels: {app: avatar-appearance}}
+  template:
+    metadata: {labels: {app: avatar-appearance}}
+    spec:
+      terminationGracePeriodSeconds: 120
+      containers:
+        - name: avatard
+          image: avatard:latest
+          args: [--mode=appearance, --listen=0.0.0.0:50051, --storage=avatar-coordinator:50051,
+                 --internal_token_file=/secrets/token]
+          ports: [{containerPort: 50051}]
+          readinessProbe: {grpc: {port: 50051}}
+          resources: {requests: {cpu: "2", memory: 4Gi}}
+          volumeMounts:
+            - {name: internal, mountPath: /secrets, readOnly: true}
+      volumes:
+        - name: internal
+          secret: {secretName: avatar-internal}
+---
+apiVersion: v1
+kind: Service
+metadata: {name: avatar-motion}
+spec:
+  selector: {app: avatar-motion}
+  ports: [{name: grpc, port: 50051}]
+---
+apiVersion: apps/v1
+kind: Deployment
+metadata: {name: avatar-motion}
+spec:
+  replicas: 1
+  selector: {matchLabels: {app: avatar-motion}}
+  template:
+    metadata: {labels: {app: avatar-motion}}
+    spec:
+      terminationGracePeriodSeconds: 120
+      containers:
+        - name: avatard
+          image: avatard:latest
+          args: [--mode=motion, --listen=0.0.0.0:50051, --storage=avatar-coordinator:50051,
+                 --internal_token_file=/secrets/token]
+          ports: [{containerPort: 50051}]
+          readinessProbe: {grpc: {port: 50051}}
+          resources: {requests: {cpu: "2", memory: 4Gi}}
+          volumeMounts:
+            - {name: internal, mountPath: /secrets, readOnly: true}
+      volumes:
+        - name: internal
+          secret: {secretName: avatar-internal}

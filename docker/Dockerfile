@@ -1,0 +1,21 @@
+# avatard image: builds the project on Debian 12 with the same set-up script as a developer
+# machine, then ships the binaries with their runtime libraries.
+#   docker build -f docker/Dockerfile -t avatard .
+#   docker run -p 50051:50051 -v avatar-data:/data avatard --mode=all --listen=0.0.0.0:50051
+FROM debian:12 AS build
+WORKDIR /src
+COPY . .
+RUN scripts/setup && AVATAR_BUILD_TESTS=OFF scripts/build -DAVATAR_BUILD_TESTS=OFF -DAVATAR_BUILD_BENCHMARKS=OFF
+
+FROM debian:12
+WORKDIR /opt/avatar
+COPY --from=build /src/scripts /opt/avatar/scripts
+# Runtime needs the same shared libraries (gRPC, OpenCV, libtorch, OIIO, dlib + its model).
+RUN scripts/setup
+COPY --from=build /src/build/services/avatard/avatard /usr/local/bin/avatard
+COPY --from=build /src/build/clients/avatarctl/avatarctl /usr/local/bin/avatarctl
+COPY --from=build /src/third_party /opt/avatar/third_party
+VOLUME /data
+EXPOSE 50051
+ENTRYPOINT ["/usr/local/bin/avatard", "--data_dir=/data"]
+CMD ["--mode=all", "--listen=0.0.0.0:50051"]

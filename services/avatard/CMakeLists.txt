@@ -1,0 +1,9 @@
+# avatard: server assembly (library, used in-process by avatarctl and tests) and binary.
+avatar_library(avatar_server
+  SRCS server.cc
+  DEPS avatar_coordinator avatar_ingestion avatar_training avatar_appearance avatar_motion
+       avatar_stage_grpc avatar_storage_service avatar_rpc avatar_objstore avatar_jobstore gRPC::grpc++
+       gRPC::grpc++_reflection)
+
+add_executable(avatard main.cc)
+target_link_libraries(avatard PRIVATE avatar_server absl::flags absl::flags_parse absl::flags_usage)

@@ -1,0 +1,86 @@
+// avatard: the avatar capture backend. --mode=all runs every service in one process (the
+// embedded default); --mode=<service> runs one service for a distributed deployment.
+#include <csignal>
+#include <fstream>
+#include <iostream>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_split.h"
+#include "common/rpc/grpc_status.h"
+#include "services/avatard/server.h"
+
+ABSL_FLAG(std::string, mode, "all",
+          "all | coordinator | ingestion | training | appearance | motion");
+ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
+          "HOST:PORT to listen on (loopback by default; 0.0.0.0:PORT to serve the network)");
+ABSL_FLAG(std::string, data_dir, "", "object store, job database and scratch (required)");
+ABSL_FLAG(std::string, peers, "",
+          "coordinator mode: worker addresses, e.g. ingestion=h1:50052,training=h2:50053");
+ABSL_FLAG(std::string, internal_token_file, "",
+          "distributed modes: file holding the shared secret of internal RPCs (required)");
+ABSL_FLAG(std::string, storage, "",
+          "worker modes: coordinator HOST:PORT whose StorageService holds the objects");
+ABSL_FLAG(std::string, auth_tokens, "", "file of '<token> <tenant>' lines; enables auth");
+ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain for TLS");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key for TLS");
+ABSL_FLAG(int64_t, max_upload_bytes, int64_t{2} << 30, "largest accepted upload");
+ABSL_FLAG(int, training_concurrency, 1, "training stages at once on this host");
+ABSL_FLAG(int, default_train_steps, 1000, "deepfake steps when a job does not set train_steps");
+ABSL_FLAG(double, stage_deadline_s, 3 * 3600, "deadline of one stage dispatch");
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("avatard --data_dir=DIR [--mode=all] [--listen=HOST:PORT]");
+  absl::ParseCommandLine(argc, argv);
+
+  avatar::ServerOptions options;
+  options.mode = absl::GetFlag(FLAGS_mode);
+  options.listen = absl::GetFlag(FLAGS_listen);
+  options.data_dir = absl::GetFlag(FLAGS_data_dir);
+  options.auth_tokens_file = absl::GetFlag(FLAGS_auth_tokens);
+  options.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
+  options.tls_key_file = absl::GetFlag(FLAGS_tls_key);
+  options.max_upload_bytes = absl::GetFlag(FLAGS_max_upload_bytes);
+  options.training_concurrency = absl::GetFlag(FLAGS_training_concurrency);
+  options.stage_deadline_s = absl::GetFlag(FLAGS_stage_deadline_s);
+  options.default_train_steps = absl::GetFlag(FLAGS_default_train_steps);
+  options.storage_address = absl::GetFlag(FLAGS_storage);
+  if (const std::string f = absl::GetFlag(FLAGS_internal_token_file); !f.empty()) {
+    std::ifstream in(f);
+    std::getline(in, options.internal_token);
+    if (!in) {
+      std::cerr << "INVALID_ARGUMENT: cannot read --internal_token_file " << f << "\n";
+      return 1;
+    }
+  }
+  for (absl::string_view peer : absl::StrSplit(absl::GetFlag(FLAGS_peers), ',', absl::SkipEmpty())) {
+    std::pair<std::string, std::string> kv = absl::StrSplit(peer, absl::MaxSplits('=', 1));
+    options.worker_addresses[kv.first] = kv.second;
+  }
+
+  // Block SIGTERM/SIGINT in every thread; one thread waits for them and shuts down cleanly.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  auto server = avatar::StartAvatarServer(options);
+  if (!server.ok()) {
+    std::cerr << avatar::StatusCodeName(server.status().code()) << ": "
+              << server.status().message() << "\n";
+    return 1;
+  }
+  std::cerr << "avatard (" << options.mode << ") listening on " << (*server)->address() << "\n";
+  std::thread waiter([&] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    std::cerr << "avatard: signal " << sig << ", shutting down\n";
+    (*server)->Shutdown();
+  });
+  (*server)->Wait();
+  waiter.detach();
+  return 0;
+}

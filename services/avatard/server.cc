@@ -1,0 +1,257 @@
+#include "services/avatard/server.h"
+
+#include <filesystem>
+
+#include <grpcpp/grpcpp.h>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "common/jobstore/sqlite_job_store.h"
+#include "common/objstore/fs_object_store.h"
+#include "common/rpc/auth.h"
+#include "common/rpc/server_util.h"
+#include "common/util/status_macros.h"
+#include "services/appearance/appearance_stages.h"
+#include "services/coordinator/avatar_service_impl.h"
+#include "services/coordinator/coordinator.h"
+#include "services/ingestion/ingestion_stages.h"
+#include "services/motion/motion_stages.h"
+#include "services/stage/worker_service.h"
+#include "services/storage/storage_service.h"
+#include "services/training/training_stages.h"
+
+namespace avatar {
+namespace {
+
+bool IsWorkerMode(const std::string& mode, WorkerType* type) {
+  return ParseWorkerType(mode, type);
+}
+
+class ServerImpl : public AvatarServer {
+ public:
+  ~ServerImpl() override { Shutdown(); }
+
+  const std::string& address() const override { return address_; }
+
+  void Shutdown() override {
+    absl::MutexLock lock(&mu_);
+    if (shut_down_) return;
+    shut_down_ = true;
+    // Order: stop job runners (running stages are cancelled and stay resumable), then the
+    // RPC server (waits for in-flight handlers), then storage.
+    if (coordinator_) coordinator_->Shutdown();
+    if (server_) server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    if (server_) server_->Wait();
+    done_.Notify();
+  }
+
+  void Wait() override { done_.WaitForNotification(); }
+
+  absl::Status Init(const ServerOptions& o) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.data_dir, ec);
+    if (ec) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("cannot create data_dir ", o.data_dir, ": ", ec.message()));
+    }
+    WorkerType only;
+    const bool worker_mode = IsWorkerMode(o.mode, &only);
+    if (worker_mode) {
+      // Workers on their own host use the coordinator's store over gRPC.
+      grpc::ChannelArguments args;
+      args.SetMaxReceiveMessageSize(8 << 20);
+      objects_ = NewRemoteObjectStore(
+          grpc::CreateCustomChannel(o.storage_address, grpc::InsecureChannelCredentials(), args),
+          o.internal_token);
+    } else {
+      FsObjectStoreOptions fs;
+      fs.root = (std::filesystem::path(o.data_dir) / "objects").string();
+      ASSIGN_OR_RETURN(objects_, NewFsObjectStore(fs));
+    }
+    const std::string scratch = (std::filesystem::path(o.data_dir) / "scratch").string();
+    std::filesystem::create_directories(scratch, ec);
+
+    EnableHealthAndReflection();
+    grpc::ServerBuilder builder;
+    ASSIGN_OR_RETURN(auto creds, MakeServerCredentials(o.tls_cert_file, o.tls_key_file));
+    int port = 0;
+    builder.AddListeningPort(o.listen, creds, &port);
+    builder.SetMaxReceiveMessageSize(8 << 20);
+
+    WorkerOptions wopts;
+    wopts.scratch_root = scratch;
+    wopts.internal_token = o.internal_token;
+    // Worker services hosted by this process: all of them in mode "all", the types without a
+    // peer address in mode "coordinator", one in a worker mode.
+    std::array<bool, kNumWorkerTypes> hosted{};
+    for (int i = 0; i < kNumWorkerTypes; ++i) {
+      const WorkerType t = static_cast<WorkerType>(i);
+      hosted[i] = worker_mode ? t == only
+                              : o.mode == "all" || !o.worker_addresses.count(WorkerTypeName(t));
+    }
+    if (hosted[static_cast<int>(WorkerType::kIngestion)]) {
+      auto reg = std::make_unique<StageRegistry>();
+      RegisterIngestionStages(IngestionStageOptions{}, reg.get());
+      ingestion_ = std::make_unique<StageWorkerService<v1::IngestionService>>(std::move(reg),
+                                                                             objects_.get(), wopts);
+      builder.RegisterService(ingestion_.get());
+    }
+    if (hosted[static_cast<int>(WorkerType::kTraining)]) {
+      auto reg = std::make_unique<StageRegistry>();
+      TrainingStageOptions topts;
+      topts.default_steps = o.default_train_steps;
+      topts.max_wall_s = o.max_train_wall_s;
+      RegisterTrainingStages(topts, reg.get());
+      training_ = std::make_unique<StageWorkerService<v1::TrainingService>>(std::move(reg),
+                                                                           objects_.get(), wopts);
+      builder.RegisterService(training_.get());
+    }
+    if (hosted[static_cast<int>(WorkerType::kAppearance)]) {
+      auto reg = std::make_unique<StageRegistry>();
+      RegisterAppearanceStages(AppearanceStageOptions{}, reg.get());
+      appearance_ = std::make_unique<StageWorkerService<v1::AppearanceService>>(
+          std::move(reg), objects_.get(), wopts);
+      builder.RegisterService(appearance_.get());
+    }
+    if (hosted[static_cast<int>(WorkerType::kMotion)]) {
+      auto reg = std::make_unique<StageRegistry>();
+      RegisterMotionStages(MotionStageOptions{}, reg.get());
+      motion_ = std::make_unique<StageWorkerService<v1::MotionService>>(std::move(reg),
+                                                                       objects_.get(), wopts);
+      builder.RegisterService(motion_.get());
+    }
+
+    if (!worker_mode) {
+      SqliteJobStoreOptions js;
+      js.path = (std::filesystem::path(o.data_dir) / "jobs.sqlite").string();
+      ASSIGN_OR_RETURN(jobs_, OpenSqliteJobStore(js));
+      UploadOptions uo;
+      uo.max_upload_bytes = o.max_upload_bytes;
+      uo.scratch_dir = scratch;
+      uo.probe.max_bytes = o.max_upload_bytes;
+      RETURN_IF_ERROR(uo.Validate());
+      uploads_ = std::make_unique<UploadManager>(uo, jobs_.get(), objects_.get());
+      WorkerPoolOptions wp;
+      wp.concurrency = {o.ingestion_concurrency, o.training_concurrency, o.appearance_concurrency,
+                        o.motion_concurrency};
+      wp.stage_deadline_s = o.stage_deadline_s;
+      wp.max_attempts = o.max_stage_attempts;
+      wp.retry_backoff_s = o.retry_backoff_s;
+      wp.internal_token = o.internal_token;
+      pool_ = std::make_unique<WorkerPool>(wp);
+      coordinator_ = std::make_unique<Coordinator>(CoordinatorOptions{}, jobs_.get(),
+                                                   objects_.get(), uploads_.get(), pool_.get());
+      TokenAuthenticator auth;
+      if (!o.auth_tokens_file.empty()) {
+        ASSIGN_OR_RETURN(auth, TokenAuthenticator::FromFile(o.auth_tokens_file));
+      }
+      service_ = std::make_unique<AvatarServiceImpl>(coordinator_.get(), uploads_.get(),
+                                                     objects_.get(), std::move(auth));
+      builder.RegisterService(service_.get());
+      if (o.mode == "coordinator") {
+        storage_ = std::make_unique<StorageServiceImpl>(objects_.get(), o.internal_token);
+        builder.RegisterService(storage_.get());
+      }
+    }
+
+    server_ = builder.BuildAndStart();
+    if (server_ == nullptr || port == 0) {
+      return absl::UnavailableError(absl::StrCat("cannot listen on ", o.listen,
+                                                 " (address in use or invalid?)"));
+    }
+    std::string host = o.listen.substr(0, o.listen.rfind(':'));
+    address_ = absl::StrCat(host, ":", port);
+
+    if (coordinator_) {
+      for (int i = 0; i < kNumWorkerTypes; ++i) {
+        const WorkerType t = static_cast<WorkerType>(i);
+        if (hosted[i]) {
+          // In-process workers are still reached through a gRPC channel, exactly like remote
+          // ones.
+          grpc::ChannelArguments args;
+          args.SetMaxReceiveMessageSize(8 << 20);
+          pool_->SetChannel(t, server_->InProcessChannel(args));
+        } else {
+          // Cluster-internal traffic: plaintext on the private network, authenticated by
+          // the internal token.
+          pool_->SetChannel(t, grpc::CreateChannel(o.worker_addresses.at(WorkerTypeName(t)),
+                                                   grpc::InsecureChannelCredentials()));
+        }
+      }
+      RETURN_IF_ERROR(coordinator_->Start());
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  absl::Mutex mu_;
+  bool shut_down_ = false;
+  absl::Notification done_;
+  std::string address_;
+  std::unique_ptr<ObjectStore> objects_;
+  std::unique_ptr<JobStore> jobs_;
+  std::unique_ptr<UploadManager> uploads_;
+  std::unique_ptr<WorkerPool> pool_;
+  std::unique_ptr<Coordinator> coordinator_;
+  std::unique_ptr<AvatarServiceImpl> service_;
+  std::unique_ptr<StorageServiceImpl> storage_;
+  std::unique_ptr<grpc::Service> ingestion_, training_, appearance_, motion_;
+  std::unique_ptr<grpc::Server> server_;
+};
+
+}  // namespace
+
+absl::Status ServerOptions::Validate() const {
+  static const char* kModes[] = {"all", "coordinator", "ingestion", "training", "appearance",
+                                 "motion"};
+  bool ok = false;
+  for (const char* m : kModes) ok |= mode == m;
+  if (!ok) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "mode '", mode, "' is not one of all, coordinator, ingestion, training, appearance, motion"));
+  }
+  if (data_dir.empty()) return absl::InvalidArgumentError("data_dir is required");
+  if (listen.find(':') == std::string::npos) {
+    return absl::InvalidArgumentError(absl::StrCat("listen address '", listen, "' needs HOST:PORT"));
+  }
+  for (const auto& [type, addr] : worker_addresses) {
+    WorkerType t;
+    if (!ParseWorkerType(type, &t)) {
+      return absl::InvalidArgumentError(absl::StrCat("unknown worker type '", type, "'"));
+    }
+    if (addr.empty()) return absl::InvalidArgumentError(absl::StrCat("empty address for ", type));
+  }
+  if (mode == "all" && !worker_addresses.empty()) {
+    return absl::InvalidArgumentError("mode 'all' runs every worker in-process; drop the peers");
+  }
+  WorkerType t;
+  if (mode != "all" && internal_token.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "mode '", mode, "' is distributed: set an internal token shared by all hosts"));
+  }
+  if (ParseWorkerType(mode, &t) && storage_address.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("mode '", mode, "' needs the coordinator's address for storage"));
+  }
+  if (max_upload_bytes <= 0) return absl::InvalidArgumentError("max_upload_bytes must be > 0");
+  if (ingestion_concurrency < 1 || training_concurrency < 1 || appearance_concurrency < 1 ||
+      motion_concurrency < 1) {
+    return absl::InvalidArgumentError("worker concurrency limits must be >= 1");
+  }
+  if (default_train_steps < 1) return absl::InvalidArgumentError("default_train_steps must be >= 1");
+  if (max_train_wall_s < 0) return absl::InvalidArgumentError("max_train_wall_s must be >= 0");
+  if (max_stage_attempts < 1) return absl::InvalidArgumentError("max_stage_attempts must be >= 1");
+  if (stage_deadline_s < 0 || retry_backoff_s < 0) {
+    return absl::InvalidArgumentError("stage_deadline_s and retry_backoff_s must be >= 0");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<AvatarServer>> StartAvatarServer(const ServerOptions& options) {
+  RETURN_IF_ERROR(options.Validate());
+  auto server = std::make_unique<ServerImpl>();
+  RETURN_IF_ERROR(server->Init(options));
+  return std::unique_ptr<AvatarServer>(std::move(server));
+}
+
+}  // namespace avatar

@@ -1,0 +1,74 @@
+// Assembles avatard's gRPC servers: every service in one process (--mode=all, the embedded
+// default) or one service per process with peer addresses (distributed). Also used
+// in-process by avatarctl (no --server) and by integration tests.
+#ifndef AVATAR_SERVICES_AVATARD_SERVER_H_
+#define AVATAR_SERVICES_AVATARD_SERVER_H_
+
+#include <map>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace avatar {
+
+struct ServerOptions {
+  // "all", "coordinator", "ingestion", "training", "appearance" or "motion".
+  std::string mode = "all";
+  // Listen address. The embedded default is loopback only; port 0 picks a free port.
+  std::string listen = "127.0.0.1:0";
+  // Root of the filesystem object store and the SQLite job store (mode all/coordinator);
+  // workers in distributed mode use it for the object store and scratch space.
+  std::string data_dir;
+  // Coordinator only, distributed mode: worker addresses by type
+  // ("ingestion" -> "host:port", ...). Types left out run in-process.
+  std::map<std::string, std::string> worker_addresses;
+  // Distributed mode: shared secret every internal RPC (workers, storage) must carry as
+  // "authorization: Bearer <token>". Required unless mode is "all".
+  std::string internal_token;
+  // Worker modes: address of the coordinator, whose StorageService holds the objects.
+  std::string storage_address;
+  // File of "<token> <tenant>" lines; empty disables auth (single tenant "default").
+  std::string auth_tokens_file;
+  // PEM files; both empty means plaintext.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  // Upload limit in bytes (default 2 GiB).
+  int64_t max_upload_bytes = int64_t{2} << 30;
+  // Concurrency per worker type on this host (training is heavy: 1).
+  int ingestion_concurrency = 2;
+  int training_concurrency = 1;
+  int appearance_concurrency = 1;
+  int motion_concurrency = 1;
+  // Deepfake training steps of a CreateAvatar job that does not set train_steps, and the
+  // wall-clock cap of one train stage (seconds, 0: none).
+  int default_train_steps = 1000;
+  double max_train_wall_s = 600;
+  // Per-stage deadline in seconds (0: none).
+  double stage_deadline_s = 3 * 3600;
+  // Retries of a stage on UNAVAILABLE, with exponential backoff from retry_backoff_s.
+  int max_stage_attempts = 4;
+  double retry_backoff_s = 0.5;
+
+  absl::Status Validate() const;
+};
+
+// A running server (or set of servers in one process). Destruction = Shutdown().
+class AvatarServer {
+ public:
+  virtual ~AvatarServer() = default;
+  // "127.0.0.1:PORT" the public (or worker) service listens on.
+  virtual const std::string& address() const = 0;
+  // Stops accepting RPCs, cancels/checkpoints running stages, persists state, returns when
+  // everything has stopped. Idempotent.
+  virtual void Shutdown() = 0;
+  // Blocks until Shutdown() is called from another thread or a signal handler.
+  virtual void Wait() = 0;
+};
+
+absl::StatusOr<std::unique_ptr<AvatarServer>> StartAvatarServer(const ServerOptions& options);
+
+}  // namespace avatar
+
+#endif  // AVATAR_SERVICES_AVATARD_SERVER_H_

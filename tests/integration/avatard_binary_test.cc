@@ -1,0 +1,93 @@
+// The real avatard binary: starts, serves, and on SIGTERM stops accepting, leaves the running
+// stage resumable, persists and exits 0; a second process on the same data_dir finishes it.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "tests/integration/test_server.h"
+
+namespace avatar::testing {
+namespace {
+
+constexpr double kMaxShutdownSeconds = 15.0;
+
+pid_t StartAvatard(const std::string& data_dir, const std::string& listen) {
+  pid_t pid = fork();
+  if (pid == 0) {
+    const std::string d = "--data_dir=" + data_dir, l = "--listen=" + listen;
+    execl(AVATARD_PATH, AVATARD_PATH, d.c_str(), l.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
+std::unique_ptr<AvatarClient> ConnectWhenReady(const std::string& address) {
+  ClientOptions o;
+  o.server = address;
+  o.initial_backoff_s = 0.05;
+  auto client = AvatarClient::Connect(o);
+  EXPECT_TRUE(client.ok());
+  for (int i = 0; i < 200; ++i) {
+    auto st = (*client)->GetJob("job_0000000000000000");
+    if (st.status().code() == absl::StatusCode::kNotFound) return *std::move(client);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ADD_FAILURE() << "avatard did not come up on " << address;
+  return nullptr;
+}
+
+// Waits for the child; returns its exit status or -1 after the timeout.
+int WaitExit(pid_t pid, double timeout_s) {
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while (std::chrono::steady_clock::now() < deadline) {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+  return -1;
+}
+
+TEST(AvatardBinaryTest, SigtermMidStageThenResume) {
+  TempDir dir;
+  const std::string address = absl::StrCat("127.0.0.1:", PickUnusedPort());
+  pid_t pid = StartAvatard(dir.path(), address);
+  ASSERT_GT(pid, 0);
+  auto client = ConnectWhenReady(address);
+  ASSERT_NE(client, nullptr);
+  auto video = client->Upload(LongClipPath());
+  ASSERT_TRUE(video.ok()) << video.status();
+  auto job = client->TrackMotion(video->video_id(), "", v1::MotionOptions());
+  ASSERT_TRUE(job.ok());
+  for (int i = 0; i < 1000; ++i) {
+    auto j = client->GetJob(job->job_id());
+    ASSERT_TRUE(j.ok());
+    if (j->stages(0).state() == v1::STAGE_RUNNING && j->stages(0).fraction_done() > 0.05) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  EXPECT_EQ(WaitExit(pid, kMaxShutdownSeconds), 0);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+            kMaxShutdownSeconds);
+
+  pid = StartAvatard(dir.path(), address);
+  client = ConnectWhenReady(address);
+  ASSERT_NE(client, nullptr);
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok()) << done.status();
+  EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED);
+  EXPECT_EQ(done->stages(0).attempts(), 2);
+  EXPECT_EQ(done->error_message(), "stage 'synth-dataset' not available in this build");
+  kill(pid, SIGTERM);
+  EXPECT_EQ(WaitExit(pid, kMaxShutdownSeconds), 0);
+}
+
+}  // namespace
+}  // namespace avatar::testing

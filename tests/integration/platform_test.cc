@@ -1,0 +1,346 @@
+// End-to-end platform tests through the SDK against a real in-process server: upload,
+// job DAG through the implemented stages, artifacts, cancel, restart, idempotency,
+// paging, health checking and reflection.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <set>
+#include <thread>
+
+#include <grpcpp/generic/generic_stub.h>
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "grpc_wire_test.pb.h"
+#include "tests/integration/test_server.h"
+
+namespace avatar::testing {
+namespace {
+
+constexpr double kMaxCancelSeconds = 2.0;
+
+int StageIndex(const v1::Job& job, const std::string& name) {
+  for (int i = 0; i < job.stages_size(); ++i) {
+    if (job.stages(i).name() == name) return i;
+  }
+  return -1;
+}
+
+// Polls until pred(job) holds or timeout; returns the last job seen.
+v1::Job PollJob(AvatarClient* client, const std::string& id,
+                const std::function<bool(const v1::Job&)>& pred, double timeout_s = 120) {
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  v1::Job job;
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto j = client->GetJob(id);
+    EXPECT_TRUE(j.ok()) << j.status();
+    if (!j.ok()) return job;
+    job = *j;
+    if (pred(job)) return job;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ADD_FAILURE() << "timed out waiting on job " << id << "; last state "
+                << v1::JobState_Name(job.state());
+  return job;
+}
+
+// The first stage that did not succeed must be the one the job failed on, with the exact
+// "not available in this build" error (stages later issues add).
+void ExpectEndsAtMissingStage(const v1::Job& job) {
+  ASSERT_EQ(job.state(), v1::FAILED) << job.DebugString();
+  int first_missing = -1;
+  for (int i = 0; i < job.stages_size(); ++i) {
+    if (job.stages(i).state() != v1::STAGE_SUCCEEDED) {
+      first_missing = i;
+      break;
+    }
+  }
+  ASSERT_GE(first_missing, 1) << "ingest must have succeeded: " << job.DebugString();
+  EXPECT_EQ(job.error_code(), "FAILED_PRECONDITION");
+  EXPECT_EQ(job.error_message(), absl::StrCat("stage '", job.stages(first_missing).name(),
+                                              "' not available in this build"));
+  EXPECT_EQ(job.stages(first_missing).state(), v1::STAGE_FAILED);
+  for (int i = first_missing + 1; i < job.stages_size(); ++i) {
+    EXPECT_EQ(job.stages(i).state(), v1::STAGE_SKIPPED) << job.stages(i).name();
+  }
+}
+
+TEST(PlatformTest, UploadCreateWatchDownload) {
+  TestServer server;
+  auto client = server.NewClient();
+  const std::string clip = TestDataPath("grid/bbaf2n.mpg");
+  auto video = client->Upload(clip);
+  ASSERT_TRUE(video.ok()) << video.status();
+  EXPECT_EQ(video->sha256(), Sha256OfFile(clip));
+  EXPECT_EQ(video->width(), 360);
+  EXPECT_EQ(video->height(), 288);
+  EXPECT_NEAR(video->duration_s(), 3.0, 0.1);
+
+  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+  ASSERT_TRUE(job.ok()) << job.status();
+  EXPECT_EQ(job->stages_size(), 6);
+  std::vector<v1::Job> updates;
+  auto final_job = client->Wait(job->job_id(), [&](const v1::Job& j) { updates.push_back(j); });
+  ASSERT_TRUE(final_job.ok()) << final_job.status();
+  ASSERT_FALSE(updates.empty());
+  bool saw_ingest_running = false;
+  for (const auto& u : updates) {
+    saw_ingest_running |= u.current_stage() == "ingest" && u.state() == v1::RUNNING;
+  }
+  EXPECT_TRUE(saw_ingest_running);
+  ExpectEndsAtMissingStage(*final_job);
+  EXPECT_EQ(final_job->stages(StageIndex(*final_job, "ingest")).attempts(), 1);
+
+  // The ingest manifest is an artifact; download it and check it end to end.
+  const std::string name = absl::StrCat("ingest/", video->video_id(), "/manifest.json");
+  const v1::Artifact* artifact = nullptr;
+  for (const auto& a : final_job->artifacts()) {
+    if (a.name() == name) artifact = &a;
+  }
+  ASSERT_NE(artifact, nullptr) << final_job->DebugString();
+  TempDir out;
+  const std::string path = out.path() + "/manifest.json";
+  ASSERT_TRUE(client->Download(job->job_id(), name, path).ok());
+  EXPECT_EQ(Sha256OfFile(path), artifact->sha256());
+  auto manifest = nlohmann::json::parse(ReadFileOrDie(path));
+  ASSERT_TRUE(manifest.contains("frames"));
+  EXPECT_NEAR(static_cast<int>(manifest["frames"].size()), 30, 1);  // 3 s at 10 fps
+}
+
+TEST(PlatformTest, CurateProducesDatasetAndContactSheet) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  ASSERT_TRUE(video.ok()) << video.status();
+  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+  ASSERT_TRUE(job.ok());
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  ASSERT_EQ(done->stages(StageIndex(*done, "curate")).state(), v1::STAGE_SUCCEEDED)
+      << done->DebugString();
+  TempDir out;
+  ASSERT_TRUE(client->Download(job->job_id(), "curate/curated.json", out.path() + "/c.json").ok());
+  auto curated = nlohmann::json::parse(ReadFileOrDie(out.path() + "/c.json"));
+  // All 30 frontal GRID frames are usable (analysis below); the grid queries pick a unique
+  // subset of them, well below the 200 target, and say so.
+  EXPECT_GE(curated["items"].size(), 10u);
+  EXPECT_LE(curated["items"].size(), 30u);
+  EXPECT_TRUE(curated["below_target"].get<bool>());
+  std::set<std::string> ids;
+  for (const auto& item : curated["items"]) {
+    EXPECT_TRUE(ids.insert(item["id"].get<std::string>()).second) << "duplicate " << item["id"];
+    EXPECT_EQ(item["landmarks"].size(), 68u);
+    EXPECT_LT(std::abs(item["yaw_deg"].get<double>()), 20.0);
+  }
+  ASSERT_TRUE(
+      client->Download(job->job_id(), "curate/contact_sheet.png", out.path() + "/s.png").ok());
+  EXPECT_EQ(ReadFileOrDie(out.path() + "/s.png").substr(1, 3), "PNG");
+  ASSERT_TRUE(client->Download(job->job_id(), "curate/analysis.json", out.path() + "/a.json").ok());
+  auto analysis = nlohmann::json::parse(ReadFileOrDie(out.path() + "/a.json"));
+  EXPECT_EQ(analysis["frames"].size(), 30u);
+  for (const auto& f : analysis["frames"]) EXPECT_EQ(f["dropped"], "") << f["frame"];
+}
+
+TEST(PlatformTest, VideoWithNoFaceFailsCurate) {
+  TempDir dir;
+  const std::string clip = dir.path() + "/noface.mp4";
+  const std::string cmd = absl::StrCat(
+      "ffmpeg -nostdin -y -loglevel error -f lavfi -i testsrc=size=320x240:rate=25 -t 2 "
+      "-c:v mpeg4 ", clip);
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(clip);
+  ASSERT_TRUE(video.ok()) << video.status();
+  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+  ASSERT_TRUE(job.ok());
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  EXPECT_EQ(done->state(), v1::FAILED);
+  EXPECT_EQ(done->error_code(), "FAILED_PRECONDITION");
+  EXPECT_NE(done->error_message().find("no usable face in 20 frames (20 no_face)"),
+            std::string::npos)
+      << done->error_message();
+}
+
+TEST(PlatformTest, SeveralVideosInOneJob) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto a = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  auto b = client->Upload(TestDataPath("grid/brbk7n.mpg"));
+  ASSERT_TRUE(a.ok() && b.ok());
+  auto job = client->CreateAvatar({a->video_id(), b->video_id()}, v1::AvatarOptions());
+  ASSERT_TRUE(job.ok()) << job.status();
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  ExpectEndsAtMissingStage(*done);
+  int manifests = 0;
+  for (const auto& art : done->artifacts()) manifests += art.stage() == "ingest";
+  EXPECT_EQ(manifests, 2);
+}
+
+TEST(PlatformTest, CancelStopsRunningStageQuickly) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(LongClipPath());
+  ASSERT_TRUE(video.ok()) << video.status();
+  v1::MotionOptions mo;  // extract_fps 0: every frame, a long ingest
+  auto job = client->TrackMotion(video->video_id(), "", mo);
+  ASSERT_TRUE(job.ok()) << job.status();
+  PollJob(client.get(), job->job_id(), [](const v1::Job& j) {
+    return j.stages(0).state() == v1::STAGE_RUNNING && j.stages(0).fraction_done() > 0.05;
+  });
+  auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(client->CancelJob(job->job_id()).ok());
+  v1::Job cancelled = PollJob(client.get(), job->job_id(),
+                              [](const v1::Job& j) { return j.state() == v1::CANCELLED; });
+  double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_LE(seconds, kMaxCancelSeconds);
+  EXPECT_EQ(cancelled.stages(0).state(), v1::STAGE_CANCELLED);
+  for (int i = 1; i < cancelled.stages_size(); ++i) {
+    EXPECT_EQ(cancelled.stages(i).state(), v1::STAGE_SKIPPED);
+  }
+  // The worker stopped and cleaned up: give it the same 2 s, then nothing of the stage stays.
+  std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(kMaxCancelSeconds * 1000)));
+  EXPECT_TRUE(server.ObjectKeys(absl::StrCat("tenants/default/jobs/", job->job_id())).empty());
+  // Cancelling a finished job returns it unchanged.
+  auto again = client->CancelJob(job->job_id());
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->state(), v1::CANCELLED);
+}
+
+TEST(PlatformTest, CoordinatorRestartResumesJob) {
+  TestServer server;
+  std::string job_id;
+  {
+    auto client = server.NewClient();
+    auto video = client->Upload(LongClipPath());
+    ASSERT_TRUE(video.ok()) << video.status();
+    auto job = client->TrackMotion(video->video_id(), "", v1::MotionOptions());
+    ASSERT_TRUE(job.ok());
+    job_id = job->job_id();
+    PollJob(client.get(), job_id, [](const v1::Job& j) {
+      return j.stages(0).state() == v1::STAGE_RUNNING && j.stages(0).fraction_done() > 0.05;
+    });
+  }
+  server.Restart();  // SIGTERM-like shutdown mid-stage, then a new process on the same data
+  auto client = server.NewClient();
+  auto done = client->Wait(job_id);
+  ASSERT_TRUE(done.ok()) << done.status();
+  EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED);
+  EXPECT_EQ(done->stages(0).attempts(), 2);
+  ExpectEndsAtMissingStage(*done);
+}
+
+TEST(PlatformTest, IdempotencyKeyAndPaging) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  ASSERT_TRUE(video.ok());
+  auto j1 = client->CreateAvatar({video->video_id()}, v1::AvatarOptions(), "key-1");
+  auto j2 = client->CreateAvatar({video->video_id()}, v1::AvatarOptions(), "key-1");
+  ASSERT_TRUE(j1.ok() && j2.ok());
+  EXPECT_EQ(j1->job_id(), j2->job_id());
+  v1::AvatarOptions other;
+  other.set_texture_size(2048);
+  auto j3 = client->CreateAvatar({video->video_id()}, other, "key-1");
+  EXPECT_EQ(j3.status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_NE(j3.status().message().find("different request"), std::string::npos);
+  auto j4 = client->CreateAvatar({video->video_id()}, other, "key-2");
+  auto j5 = client->CreateAvatar({video->video_id()}, other);
+  ASSERT_TRUE(j4.ok() && j5.ok());
+
+  auto page1 = client->ListJobs(2);
+  ASSERT_TRUE(page1.ok());
+  ASSERT_EQ(page1->jobs_size(), 2);
+  EXPECT_EQ(page1->jobs(0).job_id(), j5->job_id());  // newest first
+  ASSERT_FALSE(page1->next_page_token().empty());
+  auto page2 = client->ListJobs(2, page1->next_page_token());
+  ASSERT_TRUE(page2.ok());
+  ASSERT_EQ(page2->jobs_size(), 1);
+  EXPECT_EQ(page2->jobs(0).job_id(), j1->job_id());
+  EXPECT_TRUE(page2->next_page_token().empty());
+  for (const auto& id : {j1->job_id(), j4->job_id(), j5->job_id()}) client->Wait(id).IgnoreError();
+}
+
+TEST(PlatformTest, HealthAndReflection) {
+  TestServer server;
+  auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
+  grpc::GenericStub generic(channel);
+
+  // grpc.health.v1.Health/Check for the whole server.
+  {
+    avatar::testing::HealthCheckRequest req;
+    std::string bytes = req.SerializeAsString();
+    grpc::Slice slice(bytes);
+    grpc::ByteBuffer request(&slice, 1), response;
+    grpc::ClientContext ctx;
+    std::mutex mu;
+    std::condition_variable cv;
+    bool done = false;
+    grpc::Status status;
+    generic.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
+                      &response, [&](grpc::Status s) {
+                        std::lock_guard<std::mutex> l(mu);
+                        status = s;
+                        done = true;
+                        cv.notify_all();
+                      });
+    std::unique_lock<std::mutex> l(mu);
+    cv.wait(l, [&] { return done; });
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    std::vector<grpc::Slice> slices;
+    ASSERT_TRUE(response.Dump(&slices).ok());
+    std::string out;
+    for (auto& s : slices) out.append(reinterpret_cast<const char*>(s.begin()), s.size());
+    avatar::testing::HealthCheckResponse resp;
+    ASSERT_TRUE(resp.ParseFromString(out));
+    EXPECT_EQ(resp.status(), avatar::testing::HealthCheckResponse::SERVING);
+  }
+
+  // grpc.reflection.v1alpha list_services names the public and worker services.
+  {
+    grpc::ClientContext ctx;
+    grpc::CompletionQueue cq;
+    auto call = generic.PrepareCall(
+        &ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+    void* tag;
+    bool ok;
+    call->StartCall(reinterpret_cast<void*>(1));
+    ASSERT_TRUE(cq.Next(&tag, &ok) && ok);
+    avatar::testing::ServerReflectionRequest req;
+    req.set_list_services("*");
+    std::string bytes = req.SerializeAsString();
+    grpc::Slice slice(bytes);
+    grpc::ByteBuffer buf(&slice, 1);
+    call->Write(buf, reinterpret_cast<void*>(2));
+    ASSERT_TRUE(cq.Next(&tag, &ok) && ok);
+    grpc::ByteBuffer reply;
+    call->Read(&reply, reinterpret_cast<void*>(3));
+    ASSERT_TRUE(cq.Next(&tag, &ok) && ok);
+    std::vector<grpc::Slice> slices;
+    ASSERT_TRUE(reply.Dump(&slices).ok());
+    std::string out;
+    for (auto& s : slices) out.append(reinterpret_cast<const char*>(s.begin()), s.size());
+    avatar::testing::ServerReflectionResponse resp;
+    ASSERT_TRUE(resp.ParseFromString(out));
+    std::set<std::string> names;
+    for (const auto& s : resp.list_services_response().service()) names.insert(s.name());
+    for (const char* n : {"avatar.v1.AvatarService", "avatar.v1.IngestionService",
+                          "avatar.v1.TrainingService", "avatar.v1.AppearanceService",
+                          "avatar.v1.MotionService", "grpc.health.v1.Health"}) {
+      EXPECT_TRUE(names.count(n)) << n;
+    }
+    call->WritesDone(reinterpret_cast<void*>(4));
+    cq.Next(&tag, &ok);
+    grpc::Status st;
+    call->Finish(&st, reinterpret_cast<void*>(5));
+    cq.Next(&tag, &ok);
+    cq.Shutdown();
+    while (cq.Next(&tag, &ok)) {
+    }
+  }
+}
+
+}  // namespace
+}  // namespace avatar::testing
