@@ -5,7 +5,7 @@
 FROM debian:12 AS build
 WORKDIR /src
 COPY . .
-RUN scripts/setup && AVATAR_BUILD_TESTS=OFF scripts/build -DAVATAR_BUILD_TESTS=OFF -DAVATAR_BUILD_BENCHMARKS=OFF
+RUN scripts/setup && scripts/build -DAVATAR_BUILD_TESTS=OFF -DAVATAR_BUILD_BENCHMARKS=OFF
 
 FROM debian:12
 WORKDIR /opt/avatar

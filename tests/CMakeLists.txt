@@ -1,5 +1,8 @@
 # Integration tests: a real in-process server on an unused loopback port, driven through the
-# SDK (and raw stubs for protocol-level bad input).
+# SDK (and raw stubs for protocol-level bad input), and the API benchmark.
+if(NOT AVATAR_BUILD_TESTS)
+  return()
+endif()
 set(wire_out ${CMAKE_CURRENT_BINARY_DIR}/gen)
 add_custom_command(
   OUTPUT ${wire_out}/grpc_wire_test.pb.cc ${wire_out}/grpc_wire_test.pb.h

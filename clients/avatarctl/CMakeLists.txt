@@ -10,5 +10,7 @@ target_link_libraries(avatarctl PRIVATE avatar_client avatar_server avatar_face 
 # CLI tests run the built binary as a subprocess against its embedded server.
 avatar_test(avatarctl_test SRCS avatarctl_test.cc
   DEPS avatar_util absl::strings nlohmann_json::nlohmann_json TIMEOUT 300)
-add_dependencies(avatarctl_test avatarctl)
-target_compile_definitions(avatarctl_test PRIVATE AVATARCTL_PATH="$<TARGET_FILE:avatarctl>")
+if(TARGET avatarctl_test)
+  add_dependencies(avatarctl_test avatarctl)
+  target_compile_definitions(avatarctl_test PRIVATE AVATARCTL_PATH="$<TARGET_FILE:avatarctl>")
+endif()
