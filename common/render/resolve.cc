@@ -145,6 +145,26 @@ void ResolveTileT(const Frame& f, int px0, int py0, int px1, int py1, const floa
   int32_t* tri_ids = want_ids ? out->triangle_id.data.data() : nullptr;
   float* bary = want_ids ? out->barycentrics.data.data() : nullptr;
   const float bg[3] = {o.background[0], o.background[1], o.background[2]};
+  // The single-surface outputs of a pixel (never blended): UV, depth, normal, triangle id.
+  auto write_surface = [&](size_t pix, const Shaded& sh, int32_t tri) {
+    if (want_uv) {
+      uv[pix * 2] = sh.uv[0];
+      uv[pix * 2 + 1] = sh.uv[1];
+      uv_mask[pix] = 1;
+    }
+    if (want_depth) depth[pix] = sh.z;
+    if (want_normals) {
+      normals[pix * 3] = sh.n[0];
+      normals[pix * 3 + 1] = sh.n[1];
+      normals[pix * 3 + 2] = sh.n[2];
+    }
+    if (want_ids) {
+      tri_ids[pix] = tri;
+      bary[pix * 3] = sh.b[0];
+      bary[pix * 3 + 1] = sh.b[1];
+      bary[pix * 3 + 2] = sh.b[2];
+    }
+  };
 
   for (int y = py0; y < py1; ++y) {
     for (int x = px0; x < px1; ++x) {
@@ -175,23 +195,7 @@ void ResolveTileT(const Frame& f, int px0, int py0, int px1, int py1, const floa
           seg[pix * 3 + 2] = a.seg_rgb[2];
           labels[pix] = a.label;
         }
-        if (want_uv) {
-          uv[pix * 2] = s.uv[0];
-          uv[pix * 2 + 1] = s.uv[1];
-          uv_mask[pix] = 1;
-        }
-        if (want_depth) depth[pix] = s.z;
-        if (want_normals) {
-          normals[pix * 3] = s.n[0];
-          normals[pix * 3 + 1] = s.n[1];
-          normals[pix * 3 + 2] = s.n[2];
-        }
-        if (want_ids) {
-          tri_ids[pix] = id0;
-          bary[pix * 3] = s.b[0];
-          bary[pix * 3 + 1] = s.b[1];
-          bary[pix * 3 + 2] = s.b[2];
-        }
+        write_surface(pix, s, id0);
         continue;
       }
       int ids[16], counts[16];
@@ -299,23 +303,7 @@ void ResolveTileT(const Frame& f, int px0, int py0, int px1, int py1, const floa
         continue;
       }
       if (!rep_shaded) Shade(f, f.attrs[rep], fu, fv, false, &rep_shade);
-      if (want_uv) {
-        uv[pix * 2] = rep_shade.uv[0];
-        uv[pix * 2 + 1] = rep_shade.uv[1];
-        uv_mask[pix] = 1;
-      }
-      if (want_depth) depth[pix] = rep_shade.z;
-      if (want_normals) {
-        normals[pix * 3] = rep_shade.n[0];
-        normals[pix * 3 + 1] = rep_shade.n[1];
-        normals[pix * 3 + 2] = rep_shade.n[2];
-      }
-      if (want_ids) {
-        tri_ids[pix] = rep;
-        bary[pix * 3] = rep_shade.b[0];
-        bary[pix * 3 + 1] = rep_shade.b[1];
-        bary[pix * 3 + 2] = rep_shade.b[2];
-      }
+      write_surface(pix, rep_shade, rep);
     }
   }
 }
