@@ -1,0 +1,135 @@
+#include "common/fit/expression_fit.h"
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "common/fit/synthetic_scene.h"
+#include "common/head/template_head.h"
+#include "common/rig/arkit.h"
+
+namespace avatar::fit {
+namespace {
+
+using ::avatar::fit::testing::CamFromHead;
+using ::avatar::fit::testing::RotationErrorDeg;
+using ::testing::HasSubstr;
+
+constexpr double kNoisePx = 0.5;
+constexpr double kMaxRotationErrorDeg = 2.0;
+constexpr double kMaxJawOpenError = 0.15;
+constexpr double kMaxMarkerErrorM = 0.0015;  // fitted vs true S(w) markers, head frame RMS
+constexpr double kMaxNeutralWeightSum = 0.5;  // neutral face: the prior keeps w near 0
+
+class ExpressionFitTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    absl::StatusOr<head::HeadMesh> m = head::LoadTemplateHead();
+    ASSERT_TRUE(m.ok()) << m.status();
+    mesh_ = new head::HeadMesh(*std::move(m));
+    absl::StatusOr<rig::Rig> r = rig::BuildArkitRig(*mesh_);
+    ASSERT_TRUE(r.ok()) << r.status();
+    rig_ = new rig::Rig(*std::move(r));
+  }
+  static const head::HeadMesh& mesh() { return *mesh_; }
+  static const rig::Rig& rig() { return *rig_; }
+  // Landmarks of S(w) seen by camera, with noise.
+  static Landmarks68 Observe(const Eigen::VectorXf& w, const render::Camera& camera,
+                             unsigned seed) {
+    Eigen::Matrix3Xf s;
+    EXPECT_TRUE(rig::EvaluateRig(rig(), w, &s).ok());
+    const auto markers = *head::PosedMarkers68(mesh(), s, camera.cam_from_world.linear());
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, kNoisePx);
+    Landmarks68 lm;
+    for (int l = 0; l < 68; ++l) {
+      lm[l] = camera.ProjectCam(camera.cam_from_world * markers[l]) +
+              Eigen::Vector2d(noise(rng), noise(rng));
+    }
+    return lm;
+  }
+  static double MarkerErrorM(const Eigen::VectorXf& a, const Eigen::VectorXf& b) {
+    Eigen::Matrix3Xf sa, sb;
+    EXPECT_TRUE(rig::EvaluateRig(rig(), a, &sa).ok());
+    EXPECT_TRUE(rig::EvaluateRig(rig(), b, &sb).ok());
+    const auto ma = *head::Markers68(sa), mb = *head::Markers68(sb);
+    double s = 0;
+    for (int l = 17; l < 68; ++l) s += (ma[l] - mb[l]).squaredNorm();
+    return std::sqrt(s / 51);
+  }
+  static head::HeadMesh* mesh_;
+  static rig::Rig* rig_;
+};
+head::HeadMesh* ExpressionFitTest::mesh_ = nullptr;
+rig::Rig* ExpressionFitTest::rig_ = nullptr;
+
+TEST_F(ExpressionFitTest, RecoversAnExpressionAndPose) {
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  Eigen::VectorXf truth = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  truth(rig::kJawOpen) = 0.4f;
+  truth(rig::kMouthSmileLeft) = 0.5f;
+  truth(rig::kMouthSmileRight) = 0.5f;
+  truth(rig::kEyeBlinkLeft) = 0.7f;
+  truth(rig::kBrowInnerUp) = 0.5f;
+  const render::Camera camera = render::Camera::FromFov(
+      640, 480, 40.0, CamFromHead(20.0, 5.0, 2.0, 0.6, Eigen::Vector2d(0.01, -0.01)));
+  const Landmarks68 lm = Observe(truth, camera, 4);
+  absl::StatusOr<ExpressionFit> fit = fitter->Fit(lm, 640, 480);
+  ASSERT_TRUE(fit.ok()) << fit.status();
+  const double rot = RotationErrorDeg(fit->pose.camera.cam_from_world.linear(),
+                                      camera.cam_from_world.linear());
+  const double marker_err = MarkerErrorM(fit->weights, truth);
+  std::printf("expression: rotation error %.2f deg, jawOpen %.3f (true 0.4), smile %.2f/%.2f, "
+              "blinkL %.2f, browInnerUp %.2f, marker error %.2f mm, rms/iod %.4f\n",
+              rot, fit->weights(rig::kJawOpen), fit->weights(rig::kMouthSmileLeft),
+              fit->weights(rig::kMouthSmileRight), fit->weights(rig::kEyeBlinkLeft),
+              fit->weights(rig::kBrowInnerUp), 1e3 * marker_err, fit->pose.rms_iod);
+  EXPECT_LE(rot, kMaxRotationErrorDeg);
+  EXPECT_NEAR(fit->weights(rig::kJawOpen), truth(rig::kJawOpen), kMaxJawOpenError);
+  EXPECT_LE(marker_err, kMaxMarkerErrorM);
+  EXPECT_GE(fit->weights.minCoeff(), 0.f);
+  EXPECT_LE(fit->weights.maxCoeff(), 1.f);
+}
+
+TEST_F(ExpressionFitTest, NeutralFaceStaysNeutral) {
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  const Eigen::VectorXf zero = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  const render::Camera camera = render::Camera::FromFov(
+      640, 480, 40.0, CamFromHead(-30.0, -8.0, 0.0, 0.7, Eigen::Vector2d::Zero()));
+  absl::StatusOr<ExpressionFit> fit = fitter->Fit(Observe(zero, camera, 8), 640, 480);
+  ASSERT_TRUE(fit.ok()) << fit.status();
+  int top = 0;
+  fit->weights.maxCoeff(&top);
+  std::printf("neutral: weight sum %.3f, largest %s %.3f\n", fit->weights.sum(),
+              rig::ArkitShapeNames()[top], fit->weights(top));
+  EXPECT_LE(fit->weights.sum(), kMaxNeutralWeightSum);
+}
+
+TEST_F(ExpressionFitTest, BadInputSaysWhat) {
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  Landmarks68 lm;
+  for (auto& p : lm) p = Eigen::Vector2d(320, 240);
+  lm[45] = Eigen::Vector2d(360, 240);
+  lm[7].x() = std::numeric_limits<double>::quiet_NaN();
+  absl::StatusOr<ExpressionFit> fit = fitter->Fit(lm, 640, 480);
+  EXPECT_EQ(fit.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(fit.status().message(), HasSubstr("landmark 7 is not finite"));
+  fit = fitter->Fit(lm, 640, 480, {}, {}, Eigen::VectorXf::Zero(3));
+  EXPECT_EQ(fit.status().code(), absl::StatusCode::kInvalidArgument);
+
+  head::HeadMesh small;
+  small.positions = Eigen::Matrix3Xf::Zero(3, 5);
+  absl::StatusOr<ExpressionFitter> bad = ExpressionFitter::Create(small, rig());
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad.status().message(), HasSubstr("does not match the mesh"));
+}
+
+}  // namespace
+}  // namespace avatar::fit
