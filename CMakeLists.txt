@@ -42,6 +42,8 @@ foreach(dir
     common/render
     common/gltf
     common/deepfake
+    common/fit
+    common/texture
     services/stage
     services/storage
     services/ingestion

@@ -19,7 +19,7 @@ avatar_library(avatar_test_server SRCS integration/test_server.cc
 target_compile_definitions(avatar_test_server PRIVATE AVATAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 avatar_test(platform_test SRCS integration/platform_test.cc
-  DEPS avatar_test_server avatar_wire_test_proto TIMEOUT 600)
+  DEPS avatar_test_server avatar_wire_test_proto avatar_gltf avatar_gltf_validator TIMEOUT 600)
 avatar_test(bad_input_test SRCS integration/bad_input_test.cc
   DEPS avatar_test_server TIMEOUT 300)
 avatar_test(access_test SRCS integration/access_test.cc

@@ -4,6 +4,8 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <system_error>
 
 #include "absl/strings/str_cat.h"
@@ -14,6 +16,7 @@
 #include "common/util/ids.h"
 #include "common/util/status_macros.h"
 #include "google/protobuf/util/json_util.h"
+#include "nlohmann/json.hpp"
 
 namespace avatar {
 
@@ -250,6 +253,45 @@ absl::Status RunDownload(AvatarClient& client, const DownloadOptions& options,
   RETURN_IF_ERROR(DownloadWithProgress(client, options.job_id, options.artifact, options.output,
                                        term));
   std::fprintf(term.out, "%s\n", options.output.c_str());
+  return absl::OkStatus();
+}
+
+absl::Status RunEvaluateAvatar(AvatarClient& client, const std::string& job_id, bool json,
+                               const Terminal& term) {
+  ASSIGN_OR_RETURN(v1::Job job, client.GetJob(job_id));
+  if (job.kind() != v1::CREATE_AVATAR) {
+    return absl::InvalidArgumentError(absl::StrCat(job_id, " is not a CreateAvatar job"));
+  }
+  if (job.state() != v1::SUCCEEDED) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        job_id, " is ", v1::JobState_Name(job.state()), "; evaluate a job that succeeded"));
+  }
+  const std::filesystem::path tmp =
+      std::filesystem::temp_directory_path() / absl::StrCat("avatarctl_eval_", getpid(), ".json");
+  absl::Status st = client.Download(job_id, kEvaluationArtifact, tmp.string());
+  std::stringstream text;
+  if (st.ok()) text << std::ifstream(tmp).rdbuf();
+  std::error_code ec;
+  std::filesystem::remove(tmp, ec);
+  RETURN_IF_ERROR(st);
+  if (json) {
+    std::fprintf(term.out, "%s\n", text.str().c_str());
+    return absl::OkStatus();
+  }
+  nlohmann::json ev = nlohmann::json::parse(text.str(), nullptr, false);
+  if (ev.is_discarded()) return absl::DataLossError("evaluation.json is not JSON");
+  if (ev.contains("skipped")) {
+    std::fprintf(term.out, "no evaluation: %s\n", ev["skipped"].get<std::string>().c_str());
+    return absl::OkStatus();
+  }
+  std::fprintf(term.out, "%s\n", ev.value("metric", "").c_str());
+  std::fprintf(term.out, "held-out frames: %d\n", ev.value("held_out_frames", 0));
+  std::fprintf(term.out, "%-10s %10s %8s\n", "", "PSNR (dB)", "SSIM");
+  std::fprintf(term.out, "%-10s %10.2f %8.4f\n", "ours", ev.value("mean_psnr_ours_db", 0.0),
+               ev.value("mean_ssim_ours", 0.0));
+  std::fprintf(term.out, "%-10s %10.2f %8.4f\n", "baseline", ev.value("mean_psnr_baseline_db", 0.0),
+               ev.value("mean_ssim_baseline", 0.0));
+  std::fprintf(term.out, "gain: %+.2f dB PSNR (goal: +1.5 dB)\n", ev.value("psnr_gain_db", 0.0));
   return absl::OkStatus();
 }
 

@@ -57,6 +57,7 @@ struct JobsOptions {
 // Artifact names the job commands download.
 inline constexpr char kAvatarArtifact[] = "avatar.glb";
 inline constexpr char kPerformanceArtifact[] = "performance.glb";
+inline constexpr char kEvaluationArtifact[] = "export/evaluation.json";
 
 absl::Status RunCreateAvatar(AvatarClient& client, const CreateAvatarOptions& options,
                              const Terminal& term);
@@ -68,6 +69,10 @@ absl::Status RunWatch(AvatarClient& client, const std::string& job_id, const Ter
 absl::Status RunDownload(AvatarClient& client, const DownloadOptions& options,
                          const Terminal& term);
 absl::Status RunJobs(AvatarClient& client, const JobsOptions& options, const Terminal& term);
+// Prints a finished CreateAvatar job's held-out evaluation (export/evaluation.json): PSNR and
+// SSIM of the avatar vs the no-deepfake baseline. --json prints the file itself.
+absl::Status RunEvaluateAvatar(AvatarClient& client, const std::string& job_id, bool json,
+                               const Terminal& term);
 absl::Status RunCancel(AvatarClient& client, const std::string& job_id, const Terminal& term);
 absl::Status RunDeleteVideo(AvatarClient& client, const std::string& id, const Terminal& term);
 absl::Status RunDeleteAvatar(AvatarClient& client, const std::string& id, const Terminal& term);

@@ -54,12 +54,18 @@ std::vector<CommandDef> Commands() {
       {"create-avatar",
        "create-avatar FILE... [-o avatar.glb] [--detach] [--idempotency_key K] "
        "[--extract_fps F] [--train_resolution N] [--train_steps N] [--texture_size N] "
-       "[--turntable_count N]",
+       "[--turntable_count N] [--texture_views N] [--min_usable_frames N] "
+       "[--min_yaw_coverage_deg D] [--holdout_fraction F]",
        "Uploads the videos (one person), starts a CreateAvatar job, shows its progress,\n"
        "waits and downloads the avatar.glb artifact to -o. With --detach it prints the job\n"
-       "id as the last line of stdout and exits (follow it with `watch`).",
+       "id as the last line of stdout and exits (follow it with `watch`).\n"
+       "Input gates: the job fails unless >= --min_usable_frames (50) frames show a usable\n"
+       "face and some frame turns |yaw| >= --min_yaw_coverage_deg (15; negative accepts a\n"
+       "frontal-only video, whose head sides are then extrapolated). --holdout_fraction\n"
+       "(0.1) of the frames is kept for `evaluate-avatar`.",
        {{"o", "idempotency_key", "extract_fps", "train_resolution", "train_steps",
-         "texture_size", "turntable_count"},
+         "texture_size", "turntable_count", "texture_views", "min_usable_frames",
+         "min_yaw_coverage_deg", "holdout_fraction"},
         {"detach"}},
        [](const cli::ParsedArgs& a) -> absl::StatusOr<Action> {
          CreateAvatarOptions o;
@@ -77,6 +83,14 @@ std::vector<CommandDef> Commands() {
          o.avatar.set_train_steps(static_cast<int32_t>(steps));
          o.avatar.set_texture_size(static_cast<int32_t>(tex));
          o.avatar.set_turntable_count(static_cast<int32_t>(turns));
+         ASSIGN_OR_RETURN(int64_t views, a.GetInt("texture_views", 0));
+         ASSIGN_OR_RETURN(int64_t min_frames, a.GetInt("min_usable_frames", 0));
+         ASSIGN_OR_RETURN(double min_yaw, a.GetDouble("min_yaw_coverage_deg", 0));
+         ASSIGN_OR_RETURN(double holdout, a.GetDouble("holdout_fraction", 0));
+         o.avatar.set_texture_views(static_cast<int32_t>(views));
+         o.avatar.set_min_usable_frames(static_cast<int32_t>(min_frames));
+         o.avatar.set_min_yaw_coverage_deg(min_yaw);
+         o.avatar.set_holdout_fraction(holdout);
          RETURN_IF_ERROR(o.Validate());
          return Action([o](AvatarClient& c, const Terminal& t) {
            return RunCreateAvatar(c, o, t);
@@ -131,6 +145,20 @@ std::vector<CommandDef> Commands() {
          bool json = a.Bool("json");
          return Action([job, json](AvatarClient& c, const Terminal& t) {
            return RunStatus(c, job, json, t);
+         });
+       }});
+  commands.push_back(
+      {"evaluate-avatar", "evaluate-avatar JOB [--json]",
+       "Prints a finished CreateAvatar job's held-out evaluation: the avatar's pose fitted\n"
+       "to each held-out frame, PSNR and SSIM inside the face mask for our texture and for\n"
+       "the baseline (real pixels splatted without the deepfake).",
+       {{}, {"json"}},
+       [](const cli::ParsedArgs& a) -> absl::StatusOr<Action> {
+         RETURN_IF_ERROR(Expect(a, "evaluate-avatar", 1, 1, "evaluate-avatar JOB [--json]"));
+         std::string job = a.positional[0];
+         bool json = a.Bool("json");
+         return Action([job, json](AvatarClient& c, const Terminal& t) {
+           return RunEvaluateAvatar(c, job, json, t);
          });
        }});
   commands.push_back(

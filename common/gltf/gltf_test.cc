@@ -12,6 +12,7 @@
 
 #include "common/gltf/gltf_export.h"
 #include "common/gltf/gltf_load.h"
+#include "common/gltf/gltf_validator.h"
 #include "common/head/face_topology.h"
 #include "common/head/template_head.h"
 
@@ -44,38 +45,14 @@ std::string TempPath(const std::string& name) {
   return (dir / name).string();
 }
 
-// Runs the Khronos glTF-Validator (node + the npm package fetched by scripts/fetch_assets) and
-// returns its JSON report. Fails the test, never skips, when either is missing.
+// The validator's JSON report; fails the test, never skips, when it cannot run.
 nlohmann::json Validate(const std::string& file) {
-  const std::string validator_dir =
-      std::string(AVATAR_SOURCE_DIR) + "/third_party/npm/node_modules/gltf-validator";
-  if (!fs::exists(validator_dir + "/index.js")) {
-    ADD_FAILURE() << "glTF-Validator not installed at " << validator_dir
-                  << ": run scripts/fetch_assets (needs npm)";
+  auto report = RunGltfValidator(file);
+  if (!report.ok()) {
+    ADD_FAILURE() << report.status();
     return {};
   }
-  const std::string cmd = std::string(AVATAR_GLTF_NODE) + " '" + AVATAR_GLTF_VALIDATOR_SCRIPT +
-                          "' '" + validator_dir + "' '" + file + "' 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) {
-    ADD_FAILURE() << "cannot run node (" << AVATAR_GLTF_NODE << "): install nodejs";
-    return {};
-  }
-  std::string out;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) out.append(buf, n);
-  const int rc = pclose(p);
-  if (rc != 0) {
-    ADD_FAILURE() << "validator run failed (exit " << rc << ", is node installed?): " << out;
-    return {};
-  }
-  try {
-    return nlohmann::json::parse(out);
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "validator output is not JSON: " << e.what() << "\n" << out;
-    return {};
-  }
+  return *std::move(report);
 }
 
 void ExpectValid(const std::string& file) {

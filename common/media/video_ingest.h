@@ -30,7 +30,7 @@ struct IngestOptions {
   double min_fps = 5;
   double max_fps = 240;
   // Frames per second to extract, sampled by timestamp; 0 = every decoded frame.
-  double extract_fps = 10;
+  double extract_fps = 30;
   // Most frames stored; if duration * extract_fps would exceed it, the sampling rate is
   // lowered so the frames still span the whole video (manifest: effective_extract_fps).
   int max_frames = 3000;

@@ -220,9 +220,10 @@ TEST(ExtractFramesTest, GridClipAt10FpsWithManifestRoundtrip) {
   std::unique_ptr<ObjectStore> store = NewMemoryObjectStore();
   std::vector<double> fractions;
   ProgressFn progress = [&](double f, const std::string&) { fractions.push_back(f); };
+  IngestOptions opts;
+  opts.extract_fps = 10;  // below the clip's 25 fps: sampled by timestamp
   absl::StatusOr<FrameManifest> m = ExtractFrames(Data("grid/bbaf2n.mpg"), store.get(),
-                                                  "videos/v1/", IngestOptions(), nullptr,
-                                                  progress);
+                                                  "videos/v1/", opts, nullptr, progress);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->prefix, "videos/v1");
   EXPECT_NEAR(static_cast<int>(m->frames.size()), kGridFramesAt10Fps, kFrameCountSlack);
@@ -267,7 +268,8 @@ TEST(ExtractFramesTest, SecondGridClipAndEveryFrameOfH264) {
   absl::StatusOr<FrameManifest> m =
       ExtractFrames(Data("grid/brbk7n.mpg"), store.get(), "a", IngestOptions(), nullptr, {});
   ASSERT_TRUE(m.ok()) << m.status();
-  EXPECT_NEAR(static_cast<int>(m->frames.size()), kGridFramesAt10Fps, kFrameCountSlack);
+  // The default 30 fps is above the clip's 25: every frame.
+  EXPECT_EQ(static_cast<int>(m->frames.size()), kGridFrames);
 
   IngestOptions every;
   every.extract_fps = 0;
@@ -431,7 +433,7 @@ TEST(ExtractFramesFromObjectTest, StreamsUploadFromFsStoreAndCleansScratch) {
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->source.source, "uploads/u1/video.mpg");
   EXPECT_EQ(m->source.sha256, Sha256Hex(bytes));
-  EXPECT_NEAR(static_cast<int>(m->frames.size()), kGridFramesAt10Fps, kFrameCountSlack);
+  EXPECT_EQ(static_cast<int>(m->frames.size()), kGridFrames);
   EXPECT_TRUE(std::filesystem::is_empty(scratch.path()));
   absl::StatusOr<FrameManifest> back = ReadFrameManifest(store->get(), "videos/u1");
   ASSERT_TRUE(back.ok()) << back.status();

@@ -1,9 +1,9 @@
 #include "services/appearance/appearance_stages.h"
 
 #include "absl/strings/str_cat.h"
-#include "common/head/template_head.h"
 #include "common/render/turntable_dataset.h"
 #include "common/util/status_macros.h"
+#include "services/appearance/avatar_head.h"
 
 namespace avatar {
 
@@ -14,10 +14,9 @@ absl::StatusOr<StageResult> RunTurntableStage(const AppearanceStageOptions& opti
     tt.count = ctx.request->avatar_options().turntable_count();
   }
   RETURN_IF_ERROR(tt.Validate());
-  // The template head; the personalised geometry stage (appearance capture) will hand its
-  // fitted positions in here.
-  ASSIGN_OR_RETURN(head::HeadMesh head, head::LoadTemplateHead());
-  ASSIGN_OR_RETURN(render::TurntableScene scene, render::HeadTurntableScene(head));
+  // The personalised head from the geometry stage (the template when there is none).
+  ASSIGN_OR_RETURN(head::HeadMesh head, LoadJobHead(ctx));
+  ASSIGN_OR_RETURN(render::TurntableScene scene, render::HeadTurntableScene(head, &head.positions));
   RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
   const std::string prefix = absl::StrCat(ctx.output_prefix(), "dataset");
   auto progress = [&](double f, const std::string& msg) { ctx.Report(f, msg); };
@@ -34,9 +33,15 @@ absl::StatusOr<StageResult> RunTurntableStage(const AppearanceStageOptions& opti
 }
 
 void RegisterAppearanceStages(const AppearanceStageOptions& options, StageRegistry* registry) {
-  registry->Register("turntable", std::make_unique<FunctionStage>([options](const StageContext& c) {
-                       return RunTurntableStage(options, c);
-                     }));
+  auto add = [&](const char* name, absl::StatusOr<StageResult> (*fn)(const AppearanceStageOptions&,
+                                                                      const StageContext&)) {
+    registry->Register(name, std::make_unique<FunctionStage>(
+                                 [options, fn](const StageContext& c) { return fn(options, c); }));
+  };
+  add("geometry", &RunGeometryStage);
+  add("turntable", &RunTurntableStage);
+  add("texture", &RunTextureStage);
+  add("export", &RunExportStage);
 }
 
 }  // namespace avatar

@@ -234,6 +234,16 @@ absl::StatusOr<v1::Job> Coordinator::CreateAvatar(const std::string& tenant,
     return absl::InvalidArgumentError("extract_fps must be in [0, 60]");
   }
   if (o.train_steps() < 0) return absl::InvalidArgumentError("train_steps must be >= 0");
+  if (o.min_usable_frames() < 0) return absl::InvalidArgumentError("min_usable_frames must be >= 0");
+  if (o.min_yaw_coverage_deg() > 90) {
+    return absl::InvalidArgumentError("min_yaw_coverage_deg must be <= 90");
+  }
+  if (o.holdout_fraction() >= 0.5) {
+    return absl::InvalidArgumentError("holdout_fraction must be < 0.5 (most frames train)");
+  }
+  if (o.texture_views() < 0 || o.texture_views() > 200) {
+    return absl::InvalidArgumentError("texture_views must be in [0, 200]");
+  }
   v1::JobRecordData data;
   v1::Job* job = data.mutable_job();
   job->set_kind(v1::CREATE_AVATAR);

@@ -26,11 +26,13 @@ const std::vector<StageSpec>& StagesFor(v1::JobKind kind) {
   // Weights reflect the measured (or, for stages not yet built, expected) share of time on
   // 2 cores; training dominates both jobs.
   static const auto* kAvatar = new std::vector<StageSpec>{
-      {"ingest", {}, WorkerType::kIngestion, 0.05},
-      {"curate", {"ingest"}, WorkerType::kIngestion, 0.10},
-      {"turntable", {"curate"}, WorkerType::kAppearance, 0.05},
-      {"train", {"turntable"}, WorkerType::kTraining, 0.55},
-      {"texture", {"train"}, WorkerType::kAppearance, 0.20},
+      {"ingest", {}, WorkerType::kIngestion, 0.03},
+      {"analyze", {"ingest"}, WorkerType::kIngestion, 0.05},
+      {"geometry", {"analyze"}, WorkerType::kAppearance, 0.02},
+      {"turntable", {"geometry"}, WorkerType::kAppearance, 0.03},
+      {"curate", {"turntable"}, WorkerType::kIngestion, 0.02},
+      {"train", {"curate"}, WorkerType::kTraining, 0.70},
+      {"texture", {"train"}, WorkerType::kAppearance, 0.10},
       {"export", {"texture"}, WorkerType::kAppearance, 0.05},
   };
   static const auto* kMotion = new std::vector<StageSpec>{

@@ -1,11 +1,10 @@
-#include "services/ingestion/curate_stage.h"
+#include "services/ingestion/analyze_stage.h"
 
+#include <algorithm>
+#include <cmath>
 #include <map>
 
-#include <Eigen/Dense>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -15,36 +14,13 @@
 #include "common/face/head_face_template.h"
 #include "common/media/frame_manifest.h"
 #include "common/util/status_macros.h"
+#include "services/stage/analysed_frames.h"
+#include "services/stage/stage_io.h"
 
 namespace avatar {
 namespace {
 
 using nlohmann::json;
-
-absl::Status PutPng(ObjectStore* store, const std::string& key, const cv::Mat& image) {
-  std::vector<uchar> png;
-  try {
-    if (!cv::imencode(".png", image, png)) return absl::InternalError("PNG encoding failed");
-  } catch (const cv::Exception& e) {
-    return absl::InternalError(absl::StrCat("PNG encoding failed: ", e.what()));
-  }
-  return store->Put(key, absl::string_view(reinterpret_cast<const char*>(png.data()), png.size()))
-      .status();
-}
-
-// Landmarks in crop pixels: invert image_from_crop (a similarity).
-std::vector<cv::Point2f> LandmarksInCrop(const face::Landmarks2d& lm,
-                                         const face::Similarity2d& image_from_crop) {
-  Eigen::Matrix2d a = image_from_crop.leftCols<2>();
-  Eigen::Vector2d t = image_from_crop.col(2);
-  Eigen::Matrix2d inv = a.inverse();
-  std::vector<cv::Point2f> out;
-  for (const auto& p : lm) {
-    Eigen::Vector2d q = inv * (p - t);
-    out.emplace_back(static_cast<float>(q.x()), static_cast<float>(q.y()));
-  }
-  return out;
-}
 
 json LandmarksJson(const face::Landmarks2d& lm) {
   json a = json::array();
@@ -52,21 +28,31 @@ json LandmarksJson(const face::Landmarks2d& lm) {
   return a;
 }
 
-struct Usable {
-  std::string id;  // "<video>/<frame index>"
-  std::string video;
-  int frame = 0;
-  std::string frame_key;
-  std::string crop_key;
-  face::FrameAnalysis analysis;
-};
+double Norm(const std::vector<float>& v) {
+  double s = 0;
+  for (float x : v) s += static_cast<double>(x) * x;
+  return std::sqrt(s);
+}
+
+// Job overrides: 0 keeps the server default.
+AnalyzeStageOptions Effective(AnalyzeStageOptions o, const v1::AvatarOptions& ao) {
+  if (ao.min_usable_frames() > 0) o.min_usable_frames = ao.min_usable_frames();
+  if (ao.min_yaw_coverage_deg() != 0) o.min_yaw_coverage_deg = ao.min_yaw_coverage_deg();
+  if (ao.holdout_fraction() != 0) o.holdout_fraction = ao.holdout_fraction();
+  return o;
+}
 
 }  // namespace
 
-absl::StatusOr<StageResult> RunCurateStage(const CurateStageOptions& options,
-                                           const StageContext& ctx) {
+absl::StatusOr<StageResult> RunAnalyzeStage(const AnalyzeStageOptions& base,
+                                            const StageContext& ctx) {
+  const AnalyzeStageOptions options = Effective(base, ctx.request->avatar_options());
   std::map<std::string, std::string> manifests = ctx.InputsWithPrefix("ingest.manifest.");
-  if (manifests.empty()) return absl::FailedPreconditionError("curate: no ingested video");
+  if (manifests.empty()) return absl::FailedPreconditionError("analyze: no ingested video");
+  if (options.holdout_fraction >= 0.5) {
+    return absl::InvalidArgumentError(absl::StrCat("holdout_fraction ", options.holdout_fraction,
+                                                   " leaves too little to train on; use < 0.5"));
+  }
   const int crop_px = ctx.request->avatar_options().train_resolution() > 0
                           ? ctx.request->avatar_options().train_resolution()
                           : options.default_crop_px;
@@ -78,19 +64,22 @@ absl::StatusOr<StageResult> RunCurateStage(const CurateStageOptions& options,
   RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
   const std::string& out = ctx.output_prefix();
 
-  // 1. Face analysis of every frame of every video.
   std::vector<media::FrameManifest> loaded;
   int total_frames = 0;
   for (const auto& [video, key] : manifests) {
-    ASSIGN_OR_RETURN(media::FrameManifest m, media::ReadFrameManifest(ctx.store, key.substr(0, key.rfind('/'))));
+    ASSIGN_OR_RETURN(media::FrameManifest m,
+                     media::ReadFrameManifest(ctx.store, key.substr(0, key.rfind('/'))));
     total_frames += static_cast<int>(m.frames.size());
     loaded.push_back(std::move(m));
   }
+
+  // 1. Face analysis of every frame of every video.
   json analysis = {{"template", tmpl.name}, {"frames", json::array()}};
-  std::vector<Usable> usable;
+  AnalysedFrameSet set;
+  set.crop_px = crop_px;
+  set.template_name = tmpl.name;
   std::map<std::string, int> drop_counts;
-  int done = 0;
-  int vi = 0;
+  int done = 0, vi = 0;
   for (const auto& [video, key] : manifests) {
     face::FaceAnalyzer analyzer(model, tmpl, aopts);
     for (const media::FrameEntry& fe : loaded[vi].frames) {
@@ -99,12 +88,8 @@ absl::StatusOr<StageResult> RunCurateStage(const CurateStageOptions& options,
       ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(image, fe.index));
       const std::string reason =
           fa.dropped == face::DropReason::kNone ? "" : std::string(face::DropReasonName(fa.dropped));
-      json j = {{"video", video},
-                {"frame", fe.index},
-                {"frame_key", fe.key},
-                {"timestamp_s", fe.timestamp_s},
-                {"dropped", reason},
-                {"note", fa.note}};
+      json j = {{"video", video},         {"frame", fe.index},  {"frame_key", fe.key},
+                {"timestamp_s", fe.timestamp_s}, {"dropped", reason}, {"note", fa.note}};
       if (fa.has_landmarks) {
         j["landmarks"] = LandmarksJson(fa.landmarks);
         j["pitch_deg"] = fa.features.pitch_deg;
@@ -115,125 +100,95 @@ absl::StatusOr<StageResult> RunCurateStage(const CurateStageOptions& options,
       }
       analysis["frames"].push_back(j);
       if (reason.empty() && fa.crop.has_value()) {
-        Usable u;
-        u.video = video;
-        u.frame = fe.index;
-        u.id = absl::StrCat(video, "/", fe.index);
-        u.frame_key = fe.key;
-        u.crop_key = absl::StrFormat("%scrops/%s/%06d.png", out, video, fe.index);
-        RETURN_IF_ERROR(PutPng(ctx.store, u.crop_key, fa.crop->image));
-        u.analysis = std::move(fa);
-        usable.push_back(std::move(u));
+        AnalysedFrame f;
+        f.video = video;
+        f.frame = fe.index;
+        f.id = absl::StrCat(video, "/", fe.index);
+        f.frame_key = fe.key;
+        f.width = image.cols;
+        f.height = image.rows;
+        f.timestamp_s = fe.timestamp_s;
+        f.crop_key = absl::StrFormat("%scrops/%s/%06d.png", out, video, fe.index);
+        RETURN_IF_ERROR(PutPng(ctx.store, f.crop_key, fa.crop->image));
+        f.image_from_crop = fa.crop->image_from_crop;
+        f.landmarks = fa.landmarks;
+        f.pitch_deg = fa.features.pitch_deg;
+        f.yaw_deg = fa.features.yaw_deg;
+        f.roll_deg = fa.features.roll_deg;
+        f.lighting.assign(fa.features.lighting.begin(), fa.features.lighting.end());
+        f.expression = fa.features.expression;
+        f.expression_norm = Norm(f.expression);
+        f.sharpness = fa.sharpness;
+        set.frames.push_back(std::move(f));
       } else {
         ++drop_counts[reason.empty() ? "no_crop" : reason];
       }
       ++done;
-      ctx.Report(0.8 * done / std::max(1, total_frames),
-                 absl::StrCat("analysed ", done, " of ", total_frames, " frames, ", usable.size(),
-                              " usable"));
+      ctx.Report(0.9 * done / std::max(1, total_frames),
+                 absl::StrCat("analysed ", done, " of ", total_frames, " frames, ",
+                              set.frames.size(), " usable"));
     }
     ++vi;
   }
   const std::string analysis_key = out + "analysis.json";
   RETURN_IF_ERROR(ctx.store->Put(analysis_key, analysis.dump()).status());
-  if (static_cast<int>(usable.size()) < options.min_usable_frames) {
+
+  // 2. Gates: enough usable frames, enough pose coverage.
+  const int usable = static_cast<int>(set.frames.size());
+  if (usable < options.min_usable_frames) {
     std::string reasons;
     for (const auto& [r, n] : drop_counts) absl::StrAppend(&reasons, reasons.empty() ? "" : ", ", n, " ", r);
     return absl::FailedPreconditionError(absl::StrCat(
-        "no usable face in ", total_frames, " frames (", reasons,
-        "); record the face well lit, filling a good part of the frame"));
+        "only ", usable, " usable frames in ", total_frames, " (", reasons.empty() ? "none dropped" : reasons,
+        "); need >= ", options.min_usable_frames,
+        ": record longer, with the face well lit and filling a good part of the frame"));
+  }
+  double max_abs_yaw = 0;
+  for (const auto& f : set.frames) max_abs_yaw = std::max(max_abs_yaw, std::abs(f.yaw_deg));
+  if (options.min_yaw_coverage_deg > 0 && max_abs_yaw < options.min_yaw_coverage_deg) {
+    return absl::FailedPreconditionError(absl::StrFormat(
+        "no frames with |yaw| >= %.0f° (largest %.1f°): turn your head slowly left and right "
+        "so the sides of the head are seen (or lower min_yaw_coverage_deg to accept a "
+        "frontal-only avatar whose sides are extrapolated)",
+        options.min_yaw_coverage_deg, max_abs_yaw));
   }
 
-  // 2. The tree.
+  // 3. Held-out split (time order within each video, every k-th frame).
+  if (options.holdout_fraction > 0) {
+    const int k = std::max(2, static_cast<int>(std::lround(1.0 / options.holdout_fraction)));
+    for (int i = 0; i < usable; ++i) set.frames[i].held_out = (i % k) == k / 2;
+  }
+  const std::string frames_key = out + "frames.json";
+  RETURN_IF_ERROR(WriteAnalysedFrames(ctx.store, frames_key, set));
+
+  // 4. The tree over the training frames.
   curation::TreeInput input;
   input.level_names = {"pose", "lighting", "expression"};
-  for (const Usable& u : usable) RETURN_IF_ERROR(input.Add(u.id, face::TreeLevels(u.analysis.features)));
+  int training = 0;
+  for (const AnalysedFrame& f : set.frames) {
+    if (f.held_out) continue;
+    face::FaceFeatures ff;
+    ff.pitch_deg = f.pitch_deg;
+    ff.yaw_deg = f.yaw_deg;
+    std::copy_n(f.lighting.begin(), std::min(f.lighting.size(), ff.lighting.size()), ff.lighting.begin());
+    ff.expression = f.expression;
+    RETURN_IF_ERROR(input.Add(f.id, face::TreeLevels(ff)));
+    ++training;
+  }
   ASSIGN_OR_RETURN(curation::HierarchicalTree tree,
                    curation::HierarchicalTree::Build(std::move(input), options.tree));
   const std::string tree_key = out + "tree.bin";
   RETURN_IF_ERROR(curation::SaveTree(*ctx.store, tree_key, tree).status());
-  ctx.Report(0.85, "tree built");
-
-  // 3. Turntable matching against a pitch × yaw grid of neutral-expression query poses.
-  std::vector<std::vector<Eigen::VectorXf>> queries;
-  for (int ip = 0; ip < options.grid_pitch_steps; ++ip) {
-    for (int iy = 0; iy < options.grid_yaw_steps; ++iy) {
-      auto lerp = [](double max, int i, int n) { return n <= 1 ? 0.0 : -max + 2 * max * i / (n - 1); };
-      face::PinholeView view;
-      view.pitch_deg = lerp(options.grid_pitch_max_deg, ip, options.grid_pitch_steps);
-      view.yaw_deg = lerp(options.grid_yaw_max_deg, iy, options.grid_yaw_steps);
-      face::Landmarks2d lm = face::ProjectPinhole(tmpl.markers_head, view);
-      ASSIGN_OR_RETURN(std::vector<float> expr, face::ComputeExpression(lm, tmpl));
-      Eigen::VectorXf pose(2);
-      pose << static_cast<float>(view.pitch_deg), static_cast<float>(view.yaw_deg);
-      queries.push_back({pose, Eigen::VectorXf(), Eigen::Map<Eigen::VectorXf>(expr.data(), expr.size())});
-    }
-  }
-  ASSIGN_OR_RETURN(curation::TurntableResult matched,
-                   curation::MatchTurntable(tree, queries, options.matching));
-
-  // 4. Curated dataset manifest and contact sheet.
-  json dataset = {{"version", 1},
-                  {"crop_px", crop_px},
-                  {"template", tmpl.name},
-                  {"tree", tree_key},
-                  {"below_target", matched.below_target},
-                  {"note", matched.note},
-                  {"items", json::array()}};
-  std::vector<int> picked;
-  for (const auto& m : matched.matches) {
-    const Usable& u = usable[m.item];
-    const auto& f = u.analysis.features;
-    const auto& T = u.analysis.crop->image_from_crop;
-    dataset["items"].push_back({{"id", u.id},
-                                {"video", u.video},
-                                {"frame", u.frame},
-                                {"frame_key", u.frame_key},
-                                {"crop_key", u.crop_key},
-                                {"image_from_crop", {T(0, 0), T(0, 1), T(0, 2), T(1, 0), T(1, 1), T(1, 2)}},
-                                {"landmarks", LandmarksJson(u.analysis.landmarks)},
-                                {"pitch_deg", f.pitch_deg},
-                                {"yaw_deg", f.yaw_deg},
-                                {"lighting", std::vector<float>(f.lighting.begin(), f.lighting.end())},
-                                {"expression", f.expression},
-                                {"query", m.query},
-                                {"rank", m.rank}});
-    picked.push_back(m.item);
-  }
-  const std::string dataset_key = out + "curated.json";
-  RETURN_IF_ERROR(ctx.store->Put(dataset_key, dataset.dump()).status());
-
-  const int n = std::min<int>(picked.size(), options.contact_sheet_max);
-  const int cols = std::max(1, static_cast<int>(std::ceil(std::sqrt(n))));
-  const int rows = (n + cols - 1) / cols;
-  const int cell = std::min(crop_px, 128);
-  cv::Mat sheet(std::max(1, rows) * cell, cols * cell, CV_8UC3, cv::Scalar(32, 32, 32));
-  for (int i = 0; i < n; ++i) {
-    const Usable& u = usable[picked[i]];
-    cv::Mat crop = u.analysis.crop->image;
-    if (crop.channels() == 1) cv::cvtColor(crop, crop, cv::COLOR_GRAY2BGR);
-    if (crop.depth() != CV_8U) crop.convertTo(crop, CV_8U, crop.depth() == CV_16U ? 1.0 / 257 : 1.0);
-    cv::Mat tile;
-    cv::resize(crop, tile, cv::Size(cell, cell), 0, 0, cv::INTER_AREA);
-    const double s = static_cast<double>(cell) / crop.cols;
-    for (const cv::Point2f& p : LandmarksInCrop(u.analysis.landmarks, u.analysis.crop->image_from_crop)) {
-      cv::circle(tile, cv::Point2f(p.x * s, p.y * s), 1, cv::Scalar(0, 255, 0), cv::FILLED, cv::LINE_AA);
-    }
-    cv::putText(tile, absl::StrFormat("%.0f/%.0f", u.analysis.features.pitch_deg, u.analysis.features.yaw_deg),
-                cv::Point(2, cell - 4), cv::FONT_HERSHEY_SIMPLEX, 0.3, cv::Scalar(255, 255, 255), 1);
-    tile.copyTo(sheet(cv::Rect((i % cols) * cell, (i / cols) * cell, cell, cell)));
-  }
-  const std::string sheet_key = out + "contact_sheet.png";
-  RETURN_IF_ERROR(PutPng(ctx.store, sheet_key, sheet));
 
   StageResult result;
   result.outputs["analysis"] = analysis_key;
+  result.outputs["frames"] = frames_key;
   result.outputs["tree"] = tree_key;
-  result.outputs["dataset"] = dataset_key;
-  result.AddArtifact("curate/analysis.json", analysis_key, "application/json");
-  result.AddArtifact("curate/curated.json", dataset_key, "application/json");
-  result.AddArtifact("curate/contact_sheet.png", sheet_key, "image/png");
-  ctx.Report(1.0, absl::StrCat(picked.size(), " curated images from ", usable.size(), " usable frames"));
+  result.AddArtifact("analyze/analysis.json", analysis_key, "application/json");
+  result.AddArtifact("analyze/frames.json", frames_key, "application/json");
+  ctx.Report(1.0, absl::StrFormat("%d usable of %d frames (%d for training, %d held out), "
+                                  "|yaw| up to %.0f°",
+                                  usable, total_frames, training, usable - training, max_abs_yaw));
   return result;
 }
 

@@ -49,6 +49,10 @@ void RegisterIngestionStages(const IngestionStageOptions& options, StageRegistry
                                    [options](const StageContext& ctx) {
                                      return RunIngestStage(options, ctx);
                                    }));
+  registry->Register("analyze", std::make_unique<FunctionStage>(
+                                    [options](const StageContext& ctx) {
+                                      return RunAnalyzeStage(options.analyze, ctx);
+                                    }));
   registry->Register("curate", std::make_unique<FunctionStage>(
                                    [options](const StageContext& ctx) {
                                      return RunCurateStage(options.curate, ctx);

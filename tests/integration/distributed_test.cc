@@ -37,13 +37,15 @@ TEST(DistributedTest, RemoteWorkerRunsIngestThroughStorageService) {
   auto client = cluster.coordinator->NewClient();
   auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
   ASSERT_TRUE(video.ok()) << video.status();
-  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+  auto job = client->CreateAvatar({video->video_id()}, FastAvatarOptions());
   ASSERT_TRUE(job.ok());
   auto done = client->Wait(job->job_id());
   ASSERT_TRUE(done.ok());
-  EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED) << done->DebugString();
-  EXPECT_EQ(done->stages(1).state(), v1::STAGE_SUCCEEDED);  // curate ran remotely too
-  EXPECT_EQ(done->error_message(), "stage 'texture' not available in this build");
+  // ingest, analyze and curate ran on the remote ingestion worker, the rest in the
+  // coordinator's process; the job made its avatar.
+  EXPECT_EQ(done->state(), v1::SUCCEEDED) << done->DebugString();
+  for (const auto& s : done->stages()) EXPECT_EQ(s.state(), v1::STAGE_SUCCEEDED) << s.name();
+  EXPECT_FALSE(done->avatar_id().empty());
   // The frames live in the coordinator's store; the worker kept none of its own.
   EXPECT_FALSE(cluster.coordinator
                    ->ObjectKeys(absl::StrCat("tenants/default/jobs/", job->job_id(), "/ingest/"))

@@ -11,6 +11,9 @@
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
+#include "common/gltf/gltf_load.h"
+#include "common/gltf/gltf_validator.h"
+#include "common/util/ids.h"
 #include "grpc_wire_test.pb.h"
 #include "tests/integration/test_server.h"
 
@@ -65,6 +68,13 @@ void ExpectEndsAtMissingStage(const v1::Job& job) {
   }
 }
 
+bool HasArtifact(const v1::Job& job, const std::string& name) {
+  for (const auto& a : job.artifacts()) {
+    if (a.name() == name) return true;
+  }
+  return false;
+}
+
 TEST(PlatformTest, UploadCreateWatchDownload) {
   TestServer server;
   auto client = server.NewClient();
@@ -76,9 +86,12 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_EQ(video->height(), 288);
   EXPECT_NEAR(video->duration_s(), 3.0, 0.1);
 
-  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+  auto job = client->CreateAvatar({video->video_id()}, FastAvatarOptions());
   ASSERT_TRUE(job.ok()) << job.status();
-  EXPECT_EQ(job->stages_size(), 6);
+  ASSERT_EQ(job->stages_size(), 8);
+  const char* kStages[] = {"ingest", "analyze", "geometry", "turntable",
+                           "curate", "train",   "texture",  "export"};
+  for (int i = 0; i < 8; ++i) EXPECT_EQ(job->stages(i).name(), kStages[i]);
   std::vector<v1::Job> updates;
   auto final_job = client->Wait(job->job_id(), [&](const v1::Job& j) { updates.push_back(j); });
   ASSERT_TRUE(final_job.ok()) << final_job.status();
@@ -88,8 +101,14 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
     saw_ingest_running |= u.current_stage() == "ingest" && u.state() == v1::RUNNING;
   }
   EXPECT_TRUE(saw_ingest_running);
-  ExpectEndsAtMissingStage(*final_job);
+  ASSERT_EQ(final_job->state(), v1::SUCCEEDED) << final_job->DebugString();
   EXPECT_EQ(final_job->stages(StageIndex(*final_job, "ingest")).attempts(), 1);
+  EXPECT_TRUE(IsWellFormedId(final_job->avatar_id(), "avt")) << final_job->avatar_id();
+  for (const char* name : {"avatar.glb", "texture/texture.png", "texture/baseline_texture.png",
+                           "texture/renders_vs_matches.png", "export/turntable.png",
+                           "export/evaluation.json", "geometry/report.json"}) {
+    EXPECT_TRUE(HasArtifact(*final_job, name)) << name;
+  }
 
   // The ingest manifest is an artifact; download it and check it end to end.
   const std::string name = absl::StrCat("ingest/", video->video_id(), "/manifest.json");
@@ -104,44 +123,106 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_EQ(Sha256OfFile(path), artifact->sha256());
   auto manifest = nlohmann::json::parse(ReadFileOrDie(path));
   ASSERT_TRUE(manifest.contains("frames"));
-  EXPECT_NEAR(static_cast<int>(manifest["frames"].size()), 30, 1);  // 3 s at 10 fps
+  EXPECT_NEAR(static_cast<int>(manifest["frames"].size()), 75, 1);  // 3 s, every frame (25 fps)
+
+  // The avatar: a GLB the Khronos validator accepts, textured, with the 52 ARKit targets.
+  const std::string glb = out.path() + "/avatar.glb";
+  ASSERT_TRUE(client->Download(job->job_id(), "avatar.glb", glb).ok());
+  auto parsed = gltf::LoadAvatarGlb(glb);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  EXPECT_EQ(parsed->target_names.size(), 52u);
+  EXPECT_TRUE(parsed->has_texture);
+  auto vr = gltf::RunGltfValidator(glb);
+  ASSERT_TRUE(vr.ok()) << vr.status();
+  EXPECT_EQ((*vr)["issues"]["numErrors"], 0) << vr->dump(1);
+
+  // The held-out evaluation compares our texture with the no-deepfake baseline.
+  const std::string ev_path = out.path() + "/evaluation.json";
+  ASSERT_TRUE(client->Download(job->job_id(), "export/evaluation.json", ev_path).ok());
+  auto ev = nlohmann::json::parse(ReadFileOrDie(ev_path));
+  EXPECT_GE(ev["held_out_frames"].get<int>(), 5);
+  EXPECT_GT(ev["mean_psnr_baseline_db"].get<double>(), 15.0);  // the fitted head lands on the face
+  EXPECT_GT(ev["mean_psnr_ours_db"].get<double>(), 10.0);
 }
 
-TEST(PlatformTest, CurateProducesDatasetAndContactSheet) {
+TEST(PlatformTest, AnalyzeAndCurateProduceDatasets) {
   TestServer server;
   auto client = server.NewClient();
   auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
   ASSERT_TRUE(video.ok()) << video.status();
-  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+  v1::AvatarOptions options = FastAvatarOptions();
+  auto job = client->CreateAvatar({video->video_id()}, options);
   ASSERT_TRUE(job.ok());
   auto done = client->Wait(job->job_id());
   ASSERT_TRUE(done.ok());
   ASSERT_EQ(done->stages(StageIndex(*done, "curate")).state(), v1::STAGE_SUCCEEDED)
       << done->DebugString();
   TempDir out;
+  ASSERT_TRUE(client->Download(job->job_id(), "analyze/analysis.json", out.path() + "/a.json").ok());
+  auto analysis = nlohmann::json::parse(ReadFileOrDie(out.path() + "/a.json"));
+  EXPECT_EQ(analysis["frames"].size(), 75u);
+  for (const auto& f : analysis["frames"]) EXPECT_EQ(f["dropped"], "") << f["frame"];
+  ASSERT_TRUE(client->Download(job->job_id(), "analyze/frames.json", out.path() + "/f.json").ok());
+  auto frames = nlohmann::json::parse(ReadFileOrDie(out.path() + "/f.json"));
+  int held_out = 0;
+  std::set<std::string> held_ids;
+  for (const auto& f : frames["frames"]) {
+    if (f["held_out"].get<bool>()) held_ids.insert(f["id"].get<std::string>());
+  }
+  held_out = static_cast<int>(held_ids.size());
+  EXPECT_EQ(held_out, 7);  // every 10th of 75 usable frames (5, 15, ..., 65)
+
   ASSERT_TRUE(client->Download(job->job_id(), "curate/curated.json", out.path() + "/c.json").ok());
   auto curated = nlohmann::json::parse(ReadFileOrDie(out.path() + "/c.json"));
-  // All 30 frontal GRID frames are usable (analysis below); the grid queries pick a unique
-  // subset of them, well below the 200 target, and say so.
+  // 40 render queries over ±80° yaw against 67 frontal training frames: a unique subset,
+  // well below the 200 target, and it says so. Held-out frames never appear.
   EXPECT_GE(curated["items"].size(), 10u);
-  EXPECT_LE(curated["items"].size(), 30u);
+  EXPECT_LE(curated["items"].size(), 67u);
   EXPECT_TRUE(curated["below_target"].get<bool>());
   std::set<std::string> ids;
   for (const auto& item : curated["items"]) {
-    EXPECT_TRUE(ids.insert(item["id"].get<std::string>()).second) << "duplicate " << item["id"];
+    const std::string id = item["id"].get<std::string>();
+    EXPECT_TRUE(ids.insert(id).second) << "duplicate " << id;
+    EXPECT_EQ(held_ids.count(id), 0u) << id << " is held out";
     EXPECT_EQ(item["landmarks"].size(), 68u);
     EXPECT_LT(std::abs(item["yaw_deg"].get<double>()), 20.0);
+    EXPECT_GE(item["render"].get<int>(), 0);
+    EXPECT_LT(item["render"].get<int>(), 40);
   }
   ASSERT_TRUE(
       client->Download(job->job_id(), "curate/contact_sheet.png", out.path() + "/s.png").ok());
   EXPECT_EQ(ReadFileOrDie(out.path() + "/s.png").substr(1, 3), "PNG");
-  ASSERT_TRUE(client->Download(job->job_id(), "curate/analysis.json", out.path() + "/a.json").ok());
-  auto analysis = nlohmann::json::parse(ReadFileOrDie(out.path() + "/a.json"));
-  EXPECT_EQ(analysis["frames"].size(), 30u);
-  for (const auto& f : analysis["frames"]) EXPECT_EQ(f["dropped"], "") << f["frame"];
+  ASSERT_TRUE(client->Download(job->job_id(), "geometry/report.json", out.path() + "/g.json").ok());
+  auto geometry = nlohmann::json::parse(ReadFileOrDie(out.path() + "/g.json"));
+  EXPECT_LT(geometry["landmark_rms_iod_after"].get<double>(),
+            geometry["landmark_rms_iod_before"].get<double>());
 }
 
-TEST(PlatformTest, VideoWithNoFaceFailsCurate) {
+// Runs a CreateAvatar job with `options` on `clip` and returns the finished job.
+v1::Job RunAvatarJob(TestServer& server, const std::string& clip, const v1::AvatarOptions& options) {
+  auto client = server.NewClient();
+  auto video = client->Upload(clip);
+  EXPECT_TRUE(video.ok()) << video.status();
+  if (!video.ok()) return {};
+  auto job = client->CreateAvatar({video->video_id()}, options);
+  EXPECT_TRUE(job.ok()) << job.status();
+  if (!job.ok()) return {};
+  auto done = client->Wait(job->job_id());
+  EXPECT_TRUE(done.ok()) << done.status();
+  return done.ok() ? *done : v1::Job();
+}
+
+void ExpectFailedAtAnalyze(const v1::Job& done, const std::string& message_part) {
+  ASSERT_EQ(done.stages_size(), 8) << done.DebugString();
+  EXPECT_EQ(done.state(), v1::FAILED);
+  EXPECT_EQ(done.error_code(), "FAILED_PRECONDITION");
+  EXPECT_NE(done.error_message().find(message_part), std::string::npos) << done.error_message();
+  EXPECT_EQ(done.stages(StageIndex(done, "analyze")).state(), v1::STAGE_FAILED);
+  EXPECT_EQ(done.stages(StageIndex(done, "export")).state(), v1::STAGE_SKIPPED);
+  EXPECT_TRUE(done.avatar_id().empty());
+}
+
+TEST(PlatformTest, VideoWithNoFaceFailsAnalyze) {
   TempDir dir;
   const std::string clip = dir.path() + "/noface.mp4";
   const std::string cmd = absl::StrCat(
@@ -149,18 +230,26 @@ TEST(PlatformTest, VideoWithNoFaceFailsCurate) {
       "-c:v mpeg4 ", clip);
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   TestServer server;
-  auto client = server.NewClient();
-  auto video = client->Upload(clip);
-  ASSERT_TRUE(video.ok()) << video.status();
-  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
-  ASSERT_TRUE(job.ok());
-  auto done = client->Wait(job->job_id());
-  ASSERT_TRUE(done.ok());
-  EXPECT_EQ(done->state(), v1::FAILED);
-  EXPECT_EQ(done->error_code(), "FAILED_PRECONDITION");
-  EXPECT_NE(done->error_message().find("no usable face in 20 frames (20 no_face)"),
-            std::string::npos)
-      << done->error_message();
+  ExpectFailedAtAnalyze(RunAvatarJob(server, clip, v1::AvatarOptions()),
+                        "only 0 usable frames in 50 (50 no_face); need >= 50");
+}
+
+TEST(PlatformTest, ShortVideoFailsWithFrameCount) {
+  TempDir dir;
+  const std::string clip = dir.path() + "/short.mp4";  // 1.2 s of GRID: 30 frames
+  const std::string cmd = absl::StrCat("ffmpeg -nostdin -y -loglevel error -i ",
+                                       TestDataPath("grid/bbaf2n.mpg"),
+                                       " -t 1.2 -an -c:v mpeg4 -q:v 3 ", clip);
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  TestServer server;
+  ExpectFailedAtAnalyze(RunAvatarJob(server, clip, v1::AvatarOptions()),
+                        "only 30 usable frames in 30 (none dropped); need >= 50: record longer");
+}
+
+TEST(PlatformTest, FrontalOnlyVideoFailsPoseCoverage) {
+  TestServer server;
+  ExpectFailedAtAnalyze(RunAvatarJob(server, TestDataPath("grid/bbaf2n.mpg"), v1::AvatarOptions()),
+                        "no frames with |yaw| >= 15° (largest ");
 }
 
 TEST(PlatformTest, SeveralVideosInOneJob) {
@@ -169,14 +258,20 @@ TEST(PlatformTest, SeveralVideosInOneJob) {
   auto a = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
   auto b = client->Upload(TestDataPath("grid/brbk7n.mpg"));
   ASSERT_TRUE(a.ok() && b.ok());
-  auto job = client->CreateAvatar({a->video_id(), b->video_id()}, v1::AvatarOptions());
+  auto job = client->CreateAvatar({a->video_id(), b->video_id()}, FastAvatarOptions());
   ASSERT_TRUE(job.ok()) << job.status();
   auto done = client->Wait(job->job_id());
   ASSERT_TRUE(done.ok());
-  ExpectEndsAtMissingStage(*done);
+  ASSERT_EQ(done->state(), v1::SUCCEEDED) << done->DebugString();
   int manifests = 0;
   for (const auto& art : done->artifacts()) manifests += art.stage() == "ingest";
   EXPECT_EQ(manifests, 2);
+  TempDir out;
+  ASSERT_TRUE(client->Download(done->job_id(), "analyze/frames.json", out.path() + "/f.json").ok());
+  auto frames = nlohmann::json::parse(ReadFileOrDie(out.path() + "/f.json"));
+  std::set<std::string> videos;
+  for (const auto& f : frames["frames"]) videos.insert(f["video"].get<std::string>());
+  EXPECT_EQ(videos, (std::set<std::string>{a->video_id(), b->video_id()}));
 }
 
 TEST(PlatformTest, CancelStopsRunningStageQuickly) {

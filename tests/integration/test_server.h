@@ -26,6 +26,17 @@ class TempDir {
 // Training steps of a CreateAvatar job in integration tests (unless the test sets its own).
 inline constexpr int kTestTrainSteps = 2;
 
+// CreateAvatar options that run the whole job on the frontal GRID clips in seconds: the yaw
+// gate off (the clips never turn), a small turntable and texture. Quality is not the point.
+inline v1::AvatarOptions FastAvatarOptions() {
+  v1::AvatarOptions o;
+  o.set_min_yaw_coverage_deg(-1);
+  o.set_turntable_count(40);
+  o.set_texture_size(256);
+  o.set_texture_views(6);
+  return o;
+}
+
 class TestServer {
  public:
   // Starts a server in `data_dir` (a new TempDir when empty), on options.listen
