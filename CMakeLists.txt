@@ -44,6 +44,8 @@ foreach(dir
     common/deepfake
     common/fit
     common/texture
+    common/diffrender
+    common/motion
     services/stage
     services/storage
     services/ingestion

@@ -8,3 +8,8 @@ avatar_library(avatar_appearance
 
 avatar_test(texture_capture_test SRCS texture_capture_test.cc
   DEPS avatar_appearance avatar_texture_testing TIMEOUT 180)
+
+# Re-runs texture + export of a finished job with other texture options (evaluation tool).
+add_executable(appearance_eval appearance_eval_main.cc)
+target_link_libraries(appearance_eval PRIVATE avatar_appearance avatar_objstore absl::flags
+                      absl::flags_parse)

@@ -208,11 +208,26 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
     RETURN_IF_ERROR(check_cancel());
     ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, mesh, renders[i].camera));
     ViewGeometry c = WarpToCrop(g, image_from_crop[i], res);
-    // The deepfake is trusted on the face chart only (hair, ears and neck in the crop are
-    // at the edge of what the network learned); real pixels cover the rest.
+    // The deepfake is trusted on the face chart inside the face outline only: the hull of
+    // the jaw line and brows (landmarks 0-26) in crop pixels. Beyond it (forehead, the
+    // template's face rim, hair, ears, neck) the swap mixes in background and hair where
+    // the fitted geometry and the real silhouette disagree; real pixels cover that.
+    std::vector<cv::Point> outline;
+    const Eigen::Matrix2d a = image_from_crop[i].leftCols<2>();
+    const Eigen::Matrix2d a_inv = a.inverse();
+    for (int k = 0; k <= 26; ++k) {
+      const Eigen::Vector2d q = a_inv * (renders[i].landmarks[k] - image_from_crop[i].col(2));
+      outline.emplace_back(static_cast<int>(std::lround(q.x())), static_cast<int>(std::lround(q.y())));
+    }
+    std::vector<cv::Point> hull;
+    cv::convexHull(outline, hull);
+    cv::Mat inside = cv::Mat::zeros(res, res, CV_8U);
+    cv::fillConvexPoly(inside, hull, cv::Scalar(1));
     for (int y = 0; y < res; ++y) {
       for (int x = 0; x < res; ++x) {
-        if (c.chart.at<uint8_t>(y, x) != texture::kFaceChart) c.valid.at<uint8_t>(y, x) = 0;
+        if (c.chart.at<uint8_t>(y, x) != texture::kFaceChart || !inside.at<uint8_t>(y, x)) {
+          c.valid.at<uint8_t>(y, x) = 0;
+        }
       }
     }
     texture::ViewWeighting vw;

@@ -37,9 +37,12 @@ struct TextureCaptureOptions {
   // photon: at grazing angles a pixel spans a long strip of texture and mixes in hair and
   // background. Weights above it grow with the cosine.
   float min_view_cos = 0.35f;
-  // Head-texture confidence on the face chart is multiplied by this before the merge, so
-  // the deepfake owns the face wherever it has data and real pixels fill what it missed.
-  float head_confidence_on_face = 0.2f;
+  // Head-texture confidence on the face chart is multiplied by this before the merge. 1 is
+  // METHOD.md's plain merge by confidence (1/radius), where dense real pixels dominate and
+  // the deepfake fills what they miss; < 1 gives the deepfake priority on the face. On the
+  // 30 s sample at 64² training, 1.0 scores 25.7 dB held-out PSNR and 0.2 scores 23.7 dB
+  // (docs/PERFORMANCE.md, appearance_eval).
+  float head_confidence_on_face = 1.0f;
   fit::RigidFitOptions pose_fit;
   absl::Status Validate() const;
 };
