@@ -139,7 +139,7 @@ class ServerImpl : public AvatarServer {
       wp.retry_backoff_s = o.retry_backoff_s;
       wp.internal_token = o.internal_token;
       pool_ = std::make_unique<WorkerPool>(wp);
-      coordinator_ = std::make_unique<Coordinator>(CoordinatorOptions{}, jobs_.get(),
+      coordinator_ = std::make_unique<Coordinator>(o.coordinator, jobs_.get(),
                                                    objects_.get(), uploads_.get(), pool_.get());
       TokenAuthenticator auth;
       if (!o.auth_tokens_file.empty()) {

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "absl/status/status.h"
+#include "services/coordinator/coordinator.h"
 #include "absl/status/statusor.h"
 
 namespace avatar {
@@ -44,6 +45,8 @@ struct ServerOptions {
   // Deepfake training steps of a CreateAvatar job that does not set train_steps, and the
   // wall-clock cap of one train stage (seconds, 0: none).
   int default_train_steps = 1000;
+  // Coordinator settings (job cache, limits); see services/coordinator/coordinator.h.
+  CoordinatorOptions coordinator;
   double max_train_wall_s = 600;
   // Per-stage deadline in seconds (0: none).
   double stage_deadline_s = 3 * 3600;

@@ -132,6 +132,45 @@ absl::StatusOr<Coordinator::JobState> Coordinator::Load(const std::string& tenan
   return st;
 }
 
+void Coordinator::CachePut(const std::string& tenant, const std::string& job_id,
+                           int64_t version, const v1::Job& job) {
+  if (!options_.cache_jobs) return;
+  auto copy = std::make_shared<const v1::Job>(job);
+  absl::MutexLock lock(&cache_mu_);
+  CachedJob& slot = cache_[job_id];
+  if (slot.job != nullptr && slot.version >= version) return;  // a newer copy is in already
+  slot.tenant = tenant;
+  slot.version = version;
+  slot.job = std::move(copy);
+  if (static_cast<int>(cache_.size()) > options_.max_cached_jobs) {
+    // Drop finished jobs (they are re-read on demand); running ones stay hot.
+    for (auto it = cache_.begin(); it != cache_.end();) {
+      if (it->first != job_id && IsTerminal(it->second.job->state())) {
+        cache_.erase(it++);
+      } else {
+        ++it;
+      }
+    }
+  }
+}
+
+absl::StatusOr<Coordinator::CachedJob> Coordinator::GetCached(const std::string& tenant,
+                                                              const std::string& job_id) {
+  if (options_.cache_jobs) {
+    absl::ReaderMutexLock lock(&cache_mu_);
+    auto it = cache_.find(job_id);
+    // Another tenant's id answers NOT_FOUND through the store path below, as before.
+    if (it != cache_.end() && it->second.tenant == tenant) return it->second;
+  }
+  ASSIGN_OR_RETURN(JobState st, Load(tenant, job_id));
+  CachePut(tenant, job_id, st.record.version, st.data.job());
+  CachedJob c;
+  c.tenant = tenant;
+  c.version = st.record.version;
+  c.job = std::make_shared<const v1::Job>(st.data.job());
+  return c;
+}
+
 absl::StatusOr<v1::Job> Coordinator::Mutate(const std::string& tenant, const std::string& job_id,
                                             const std::function<void(v1::JobRecordData*)>& fn) {
   for (int attempt = 0; attempt < 100; ++attempt) {
@@ -142,6 +181,7 @@ absl::StatusOr<v1::Job> Coordinator::Mutate(const std::string& tenant, const std
     st.record.data = st.data.SerializeAsString();
     auto updated = jobs_->Update(st.record);
     if (updated.ok()) {
+      CachePut(tenant, job_id, updated->version, st.data.job());
       Notify();
       return st.data.job();
     }
@@ -191,6 +231,7 @@ absl::StatusOr<v1::Job> Coordinator::CreateJob(const std::string& tenant, v1::Jo
   rec.state = "PENDING";
   rec.data = data.SerializeAsString();
   auto created = jobs_->Create(rec);
+  if (created.ok()) CachePut(tenant, job->job_id(), created->version, *job);
   if (!created.ok()) {
     // Lost a race on the idempotency key: return the winner's job.
     if (created.status().code() == absl::StatusCode::kAlreadyExists && !key.empty()) {
@@ -295,8 +336,8 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
 }
 
 absl::StatusOr<v1::Job> Coordinator::GetJob(const std::string& tenant, const std::string& job_id) {
-  ASSIGN_OR_RETURN(JobState st, Load(tenant, job_id));
-  return st.data.job();
+  ASSIGN_OR_RETURN(CachedJob c, GetCached(tenant, job_id));
+  return *c.job;
 }
 
 absl::StatusOr<v1::Job> Coordinator::CancelJob(const std::string& tenant,
@@ -354,11 +395,11 @@ absl::StatusOr<v1::Job> Coordinator::WaitForChange(const std::string& tenant,
       absl::MutexLock lock(&mu_);
       counter = change_counter_;
     }
-    ASSIGN_OR_RETURN(JobState st, Load(tenant, job_id));
-    if (st.record.version > *version || IsTerminal(st.data.job().state()) ||
-        absl::Now() >= deadline || shutting_down()) {
-      *version = st.record.version;
-      return st.data.job();
+    ASSIGN_OR_RETURN(CachedJob c, GetCached(tenant, job_id));
+    if (c.version > *version || IsTerminal(c.job->state()) || absl::Now() >= deadline ||
+        shutting_down()) {
+      *version = c.version;
+      return *c.job;
     }
     absl::MutexLock lock(&mu_);
     auto changed = [this, counter]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {

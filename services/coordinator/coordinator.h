@@ -9,6 +9,7 @@
 #include <memory>
 #include <string>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
@@ -27,6 +28,13 @@ struct CoordinatorOptions {
   double progress_persist_interval_s = 0.2;
   // Most input videos per CreateAvatar job.
   int max_videos_per_job = 16;
+  // Serve GetJob and WatchJob from an in-memory copy of every job record this coordinator
+  // wrote or read, refreshed on each of its own updates. Valid because one coordinator owns
+  // a job store (as deployed: one coordinator process per store); false reads the store on
+  // every call.
+  bool cache_jobs = true;
+  // Jobs kept in that cache; beyond it, finished jobs are dropped first.
+  int max_cached_jobs = 10000;
 
   absl::Status Validate() const;
 };
@@ -78,6 +86,16 @@ class Coordinator {
   // One step of a job: runs its next stage. Returns false when the runner should stop.
   bool Step(const std::string& tenant, const std::string& job_id, CancelToken* cancel);
   void Notify();
+  // The job cache (see CoordinatorOptions::cache_jobs).
+  struct CachedJob {
+    std::string tenant;
+    int64_t version = 0;
+    std::shared_ptr<const v1::Job> job;
+  };
+  void CachePut(const std::string& tenant, const std::string& job_id, int64_t version,
+                const v1::Job& job);
+  // The cached job, or loaded from the store (and cached) on a miss.
+  absl::StatusOr<CachedJob> GetCached(const std::string& tenant, const std::string& job_id);
 
   CoordinatorOptions options_;
   JobStore* jobs_;
@@ -90,6 +108,8 @@ class Coordinator {
   int64_t change_counter_ ABSL_GUARDED_BY(mu_) = 0;
   // Jobs with a live runner thread (detached; each erases itself when done).
   std::map<std::string, std::shared_ptr<CancelToken>> runners_ ABSL_GUARDED_BY(mu_);
+  mutable absl::Mutex cache_mu_;
+  absl::flat_hash_map<std::string, CachedJob> cache_ ABSL_GUARDED_BY(cache_mu_);
 };
 
 }  // namespace avatar

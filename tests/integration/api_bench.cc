@@ -87,50 +87,56 @@ int main(int argc, char** argv) {
                 Median(rates), runs, static_cast<int>(kSize >> 20));
   }
 
-  // A job to query.
-  auto client = server.NewClient();
-  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
-  if (!video.ok()) std::abort();
-  auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
-  if (!job.ok()) std::abort();
-  client->Wait(job->job_id()).IgnoreError();
+  // GetJob with the coordinator's job cache on (default) and off (every call reads and
+  // parses the SQLite record): the baseline in the same run.
+  for (bool cache : {false, true}) {
+    ServerOptions qo;
+    qo.coordinator.cache_jobs = cache;
+    TestServer qserver(qo);
+    auto client = qserver.NewClient();
+    auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+    if (!video.ok()) std::abort();
+    auto job = client->CreateAvatar({video->video_id()}, v1::AvatarOptions());
+    if (!job.ok()) std::abort();
+    client->Wait(job->job_id()).IgnoreError();
+    std::printf("GetJob  job cache %s\n", cache ? "on" : "off");
 
-  for (int clients : {1, 100}) {
-    std::vector<double> p50s, p99s, qps;
-    for (int r = 0; r < runs; ++r) {
-      const int kCalls = clients == 1 ? 2000 : 100;  // per client
-      std::vector<std::vector<double>> lat(clients);
-      std::vector<std::thread> ts;
-      auto channel = grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials());
-      auto t0 = Clock::now();
-      for (int c = 0; c < clients; ++c) {
-        ts.emplace_back([&, c] {
-          grpc::ChannelArguments args;
-          args.SetInt("avatar.bench.client", c);  // one connection per client
-          auto stub = v1::AvatarService::NewStub(grpc::CreateCustomChannel(
-              server.address(), grpc::InsecureChannelCredentials(), args));
-          v1::GetJobRequest req;
-          req.set_job_id(job->job_id());
-          for (int i = 0; i < kCalls; ++i) {
-            grpc::ClientContext ctx;
-            v1::Job out;
-            auto a = Clock::now();
-            if (!stub->GetJob(&ctx, req, &out).ok()) std::abort();
-            lat[c].push_back(std::chrono::duration<double, std::micro>(Clock::now() - a).count());
-          }
-        });
+    for (int clients : {1, 100}) {
+      std::vector<double> p50s, p99s, qps;
+      for (int r = 0; r < runs; ++r) {
+        const int kCalls = clients == 1 ? 2000 : 100;  // per client
+        std::vector<std::vector<double>> lat(clients);
+        std::vector<std::thread> ts;
+        auto t0 = Clock::now();
+        for (int c = 0; c < clients; ++c) {
+          ts.emplace_back([&, c] {
+            grpc::ChannelArguments args;
+            args.SetInt("avatar.bench.client", c);  // one connection per client
+            auto stub = v1::AvatarService::NewStub(grpc::CreateCustomChannel(
+                qserver.address(), grpc::InsecureChannelCredentials(), args));
+            v1::GetJobRequest req;
+            req.set_job_id(job->job_id());
+            for (int i = 0; i < kCalls; ++i) {
+              grpc::ClientContext ctx;
+              v1::Job out;
+              auto a = Clock::now();
+              if (!stub->GetJob(&ctx, req, &out).ok()) std::abort();
+              lat[c].push_back(std::chrono::duration<double, std::micro>(Clock::now() - a).count());
+            }
+          });
+        }
+        for (auto& t : ts) t.join();
+        double s = std::chrono::duration<double>(Clock::now() - t0).count();
+        std::vector<double> all;
+        for (auto& l : lat) all.insert(all.end(), l.begin() + std::min<size_t>(5, l.size()), l.end());
+        std::sort(all.begin(), all.end());
+        p50s.push_back(all[all.size() / 2]);
+        p99s.push_back(all[all.size() * 99 / 100]);
+        qps.push_back(clients * kCalls / s);
       }
-      for (auto& t : ts) t.join();
-      double s = std::chrono::duration<double>(Clock::now() - t0).count();
-      std::vector<double> all;
-      for (auto& l : lat) all.insert(all.end(), l.begin() + std::min<size_t>(5, l.size()), l.end());
-      std::sort(all.begin(), all.end());
-      p50s.push_back(all[all.size() / 2]);
-      p99s.push_back(all[all.size() * 99 / 100]);
-      qps.push_back(clients * kCalls / s);
+      std::printf("GetJob  clients=%-3d  median p50 %.0f us  p99 %.0f us  %.0f calls/s\n", clients,
+                  Median(p50s), Median(p99s), Median(qps));
     }
-    std::printf("GetJob  clients=%-3d  median p50 %.0f us  p99 %.0f us  %.0f calls/s\n", clients,
-                Median(p50s), Median(p99s), Median(qps));
   }
   return 0;
 }
