@@ -1,0 +1,281 @@
+#include "common/motion/segset_dataset.h"
+
+#include <utility>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/head/head_mesh.h"
+#include "common/render/image_io.h"
+#include "common/util/status_macros.h"
+
+namespace avatar::motion {
+namespace {
+
+using nlohmann::json;
+
+std::string Join(absl::string_view prefix, absl::string_view rel) {
+  return absl::StrCat(prefix, "/", rel);
+}
+
+json CameraJson(const render::Camera& c) {
+  json rot = json::array();
+  for (int r = 0; r < 3; ++r) {
+    for (int k = 0; k < 3; ++k) rot.push_back(c.cam_from_world.linear()(r, k));
+  }
+  const Eigen::Vector3d t = c.cam_from_world.translation();
+  return {{"width", c.width},   {"height", c.height}, {"fx", c.fx},
+          {"fy", c.fy},         {"cx", c.cx},         {"cy", c.cy},
+          {"near_m", c.near_m}, {"cam_from_head", {{"rotation", rot},
+                                                   {"translation", {t.x(), t.y(), t.z()}}}}};
+}
+
+render::Camera CameraFromJson(const json& j) {
+  render::Camera c;
+  c.width = j.at("width").get<int>();
+  c.height = j.at("height").get<int>();
+  c.fx = j.at("fx").get<double>();
+  c.fy = j.at("fy").get<double>();
+  c.cx = j.at("cx").get<double>();
+  c.cy = j.at("cy").get<double>();
+  c.near_m = j.at("near_m").get<double>();
+  const json& rot = j.at("cam_from_head").at("rotation");
+  const json& t = j.at("cam_from_head").at("translation");
+  Eigen::Matrix3d r;
+  for (int i = 0; i < 9; ++i) r(i / 3, i % 3) = rot.at(i).get<double>();
+  c.cam_from_world = Eigen::Isometry3d::Identity();
+  c.cam_from_world.linear() = r;
+  c.cam_from_world.translation() << t.at(0).get<double>(), t.at(1).get<double>(),
+      t.at(2).get<double>();
+  return c;
+}
+
+json OptionsJson(const RandomRigSetOptions& o) {
+  json max_active = json::object();
+  for (int g = 0; g < kNumShapeGroups; ++g) {
+    max_active[ShapeGroupName(static_cast<ShapeGroup>(g))] = o.max_active[g];
+  }
+  return {{"count", o.count},
+          {"seed", o.seed},
+          {"pitch_sigma_deg", o.pitch_sigma_deg},
+          {"pitch_max_deg", o.pitch_max_deg},
+          {"yaw_sigma_deg", o.yaw_sigma_deg},
+          {"yaw_max_deg", o.yaw_max_deg},
+          {"roll_sigma_deg", o.roll_sigma_deg},
+          {"roll_max_deg", o.roll_max_deg},
+          {"max_active", std::move(max_active)},
+          {"resolution", o.resolution},
+          {"fov_x_deg", o.fov_x_deg},
+          {"fill", o.fill},
+          {"supersampling", o.render.supersampling}};
+}
+
+}  // namespace
+
+SegSetWriter::SegSetWriter(ObjectStore* store, std::string prefix,
+                           const RandomRigSetOptions& options)
+    : store_(store), options_(options) {
+  dataset_.prefix = std::move(prefix);
+}
+
+absl::Status SegSetWriter::Add(const SegSample& s) {
+  if (finished_) return absl::FailedPreconditionError("SegSetWriter already finished");
+  if (store_ == nullptr) return absl::InvalidArgumentError("SegSetWriter has no store");
+  if (dataset_.samples.empty()) {
+    dataset_.width = s.camera.width;
+    dataset_.height = s.camera.height;
+  } else if (s.camera.width != dataset_.width || s.camera.height != dataset_.height) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "segset sample %d is %dx%d, the set is %dx%d", s.params.index, s.camera.width,
+        s.camera.height, dataset_.width, dataset_.height));
+  }
+  SegSampleInfo info;
+  info.params = s.params;
+  info.camera = s.camera;
+  info.landmarks_head = s.landmarks_head;
+  info.landmarks = s.landmarks;
+  const std::string dir = Join(dataset_.prefix, absl::StrFormat("samples/%06d", s.params.index));
+  info.segmentation_key = Join(dir, "segmentation.png");
+  info.labels_key = Join(dir, "labels.png");
+  auto seg = render::EncodePng(s.segmentation);
+  if (!seg.ok()) return Annotate(seg.status(), "encoding segmentation");
+  auto labels = render::EncodePng(s.labels);
+  if (!labels.ok()) return Annotate(labels.status(), "encoding labels");
+  for (const auto& [key, data] : {std::pair<const std::string&, const std::string&>(
+                                      info.segmentation_key, *seg),
+                                  {info.labels_key, *labels}}) {
+    auto put = store_->Put(key, data);
+    if (!put.ok()) return Annotate(put.status(), absl::StrCat("writing ", key));
+  }
+  dataset_.samples.push_back(std::move(info));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ObjectInfo> SegSetWriter::Finish() {
+  if (finished_) return absl::FailedPreconditionError("SegSetWriter already finished");
+  finished_ = true;
+  json names = json::array(), groups = json::array();
+  for (int k = 0; k < rig::kNumArkitShapes; ++k) {
+    names.push_back(rig::ArkitShapeNames()[k]);
+    groups.push_back(ShapeGroupName(ShapeGroupOf(k)));
+  }
+  json regions = json::array();
+  for (int r = 0; r < head::kNumRegions; ++r) {
+    const auto rgb = head::RegionColor(static_cast<head::Region>(r));
+    regions.push_back({{"label", r},
+                       {"name", head::RegionName(static_cast<head::Region>(r))},
+                       {"rgb8", {rgb[0], rgb[1], rgb[2]}}});
+  }
+  json samples = json::array();
+  const size_t rel_start = dataset_.prefix.size() + 1;
+  for (const SegSampleInfo& s : dataset_.samples) {
+    json lms = json::array();
+    for (size_t k = 0; k < s.landmarks.size(); ++k) {
+      const render::ProjectedLandmark& l = s.landmarks[k];
+      json lm = {{"x", l.pixel.x()}, {"y", l.pixel.y()}, {"depth", l.depth},
+                 {"visible", l.visible}, {"in_front", l.in_front}};
+      if (k < s.landmarks_head.size()) {
+        const Eigen::Vector3f& p = s.landmarks_head[k];
+        lm["head"] = {p.x(), p.y(), p.z()};
+      }
+      lms.push_back(std::move(lm));
+    }
+    json w = json::array();
+    for (int k = 0; k < s.params.weights.size(); ++k) w.push_back(s.params.weights[k]);
+    samples.push_back({{"index", s.params.index},
+                       {"pitch_deg", s.params.pitch_deg},
+                       {"yaw_deg", s.params.yaw_deg},
+                       {"roll_deg", s.params.roll_deg},
+                       {"weights", std::move(w)},
+                       {"camera", CameraJson(s.camera)},
+                       {"files",
+                        {{"segmentation", s.segmentation_key.substr(rel_start)},
+                         {"labels", s.labels_key.substr(rel_start)}}},
+                       {"landmarks", std::move(lms)}});
+  }
+  const json manifest = {
+      {"format", kSegSetFormat},
+      {"count", dataset_.samples.size()},
+      {"width", dataset_.width},
+      {"height", dataset_.height},
+      {"shape_names", std::move(names)},
+      {"shape_groups", std::move(groups)},
+      {"options", OptionsJson(options_)},
+      {"conventions",
+       {{"pose", "world_from_head = Ry(yaw) Rx(pitch) Rz(roll) (rig::HeadPoseFromEuler): pitch > "
+                 "0 nose down, yaw > 0 nose toward +X (subject's left)"},
+        {"camera", "x right, y down, looking down +z; pixel (i, j) centre at (i, j)"},
+        {"head", "metres; +Y up, +Z out of the face, +X the subject's left"},
+        {"cam_from_head", "x_cam = rotation (row-major) * x_head + translation, posed head"},
+        {"labels_png", "8-bit grey region label, 255 = background"}}},
+      {"regions", std::move(regions)},
+      {"samples", std::move(samples)}};
+  const std::string key = Join(dataset_.prefix, "manifest.json");
+  auto put = store_->Put(key, manifest.dump(1));
+  if (!put.ok()) return Annotate(put.status(), absl::StrCat("writing ", key));
+  return put;
+}
+
+absl::StatusOr<ObjectInfo> WriteRandomRigSet(const head::HeadMesh& head, const rig::Rig& rig,
+                                             const RandomRigSetOptions& options,
+                                             ObjectStore* store, absl::string_view prefix,
+                                             const CancelToken* cancel,
+                                             const ProgressFn& progress) {
+  if (store == nullptr) return absl::InvalidArgumentError("WriteRandomRigSet: null store");
+  RETURN_IF_ERROR(Annotate(ValidateKey(Join(prefix, "manifest.json")), "segset prefix"));
+  SegSetWriter writer(store, std::string(prefix), options);
+  RETURN_IF_ERROR(RenderRandomRigSet(
+      head, rig, options, [&](SegSample&& s) { return writer.Add(s); }, cancel, progress));
+  return writer.Finish();
+}
+
+absl::StatusOr<SegSetDataset> ReadSegSetManifest(ObjectStore* store, absl::string_view prefix) {
+  if (store == nullptr) return absl::InvalidArgumentError("ReadSegSetManifest: null store");
+  const std::string key = Join(prefix, "manifest.json");
+  auto bytes = store->Get(key);
+  if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
+  SegSetDataset ds;
+  ds.prefix = std::string(prefix);
+  try {
+    const json j = json::parse(*bytes);
+    if (j.at("format").get<std::string>() != kSegSetFormat) {
+      return absl::DataLossError(absl::StrCat(key, " has format ",
+                                              j.at("format").get<std::string>(), ", expected ",
+                                              kSegSetFormat));
+    }
+    ds.width = j.at("width").get<int>();
+    ds.height = j.at("height").get<int>();
+    for (const json& s : j.at("samples")) {
+      SegSampleInfo info;
+      info.params.index = s.at("index").get<int>();
+      info.params.pitch_deg = s.at("pitch_deg").get<double>();
+      info.params.yaw_deg = s.at("yaw_deg").get<double>();
+      info.params.roll_deg = s.at("roll_deg").get<double>();
+      const json& w = s.at("weights");
+      if (w.size() != rig::kNumArkitShapes) {
+        return absl::DataLossError(absl::StrFormat("%s: sample %d has %d weights, expected %d",
+                                                   key, info.params.index, w.size(),
+                                                   rig::kNumArkitShapes));
+      }
+      info.params.weights.resize(rig::kNumArkitShapes);
+      for (int k = 0; k < rig::kNumArkitShapes; ++k) info.params.weights[k] = w[k].get<float>();
+      info.camera = CameraFromJson(s.at("camera"));
+      const json& files = s.at("files");
+      info.segmentation_key = Join(prefix, files.at("segmentation").get<std::string>());
+      info.labels_key = Join(prefix, files.at("labels").get<std::string>());
+      for (const json& l : s.at("landmarks")) {
+        render::ProjectedLandmark lm;
+        lm.pixel = {l.at("x").get<float>(), l.at("y").get<float>()};
+        lm.depth = l.at("depth").get<float>();
+        lm.visible = l.at("visible").get<bool>();
+        lm.in_front = l.at("in_front").get<bool>();
+        info.landmarks.push_back(lm);
+        if (l.contains("head")) {
+          const json& h = l.at("head");
+          info.landmarks_head.emplace_back(h.at(0).get<float>(), h.at(1).get<float>(),
+                                           h.at(2).get<float>());
+        }
+      }
+      ds.samples.push_back(std::move(info));
+    }
+    if (j.at("count").get<size_t>() != ds.samples.size()) {
+      return absl::DataLossError(absl::StrCat(key, " lists ", ds.samples.size(),
+                                              " samples but count is ",
+                                              j.at("count").get<size_t>()));
+    }
+  } catch (const json::exception& e) {
+    return absl::DataLossError(absl::StrCat(key, " is not a valid segset manifest: ", e.what()));
+  }
+  return ds;
+}
+
+absl::StatusOr<SegSample> ReadSegSetSample(ObjectStore* store, const SegSampleInfo& info) {
+  if (store == nullptr) return absl::InvalidArgumentError("ReadSegSetSample: null store");
+  SegSample s;
+  s.params = info.params;
+  s.camera = info.camera;
+  s.landmarks_head = info.landmarks_head;
+  s.landmarks = info.landmarks;
+  auto load = [&](const std::string& key) -> absl::StatusOr<std::string> {
+    auto bytes = store->Get(key);
+    if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
+    return bytes;
+  };
+  auto check_size = [&](int w, int h, const std::string& key) -> absl::Status {
+    if (w != info.camera.width || h != info.camera.height) {
+      return absl::DataLossError(absl::StrFormat("%s is %dx%d, the camera is %dx%d", key, w, h,
+                                                 info.camera.width, info.camera.height));
+    }
+    return absl::OkStatus();
+  };
+  ASSIGN_OR_RETURN(std::string seg_png, load(info.segmentation_key));
+  ASSIGN_OR_RETURN(s.segmentation, render::DecodePng(seg_png));
+  RETURN_IF_ERROR(check_size(s.segmentation.width, s.segmentation.height, info.segmentation_key));
+  ASSIGN_OR_RETURN(std::string labels_png, load(info.labels_key));
+  ASSIGN_OR_RETURN(s.labels, render::DecodePngU8(labels_png));
+  RETURN_IF_ERROR(check_size(s.labels.width, s.labels.height, info.labels_key));
+  return s;
+}
+
+}  // namespace avatar::motion
