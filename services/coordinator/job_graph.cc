@@ -37,7 +37,8 @@ const std::vector<StageSpec>& StagesFor(v1::JobKind kind) {
   };
   static const auto* kMotion = new std::vector<StageSpec>{
       {"ingest", {}, WorkerType::kIngestion, 0.05},
-      {"synth-dataset", {"ingest"}, WorkerType::kMotion, 0.10},
+      {"analyze", {"ingest"}, WorkerType::kIngestion, 0.05},
+      {"synth-dataset", {"analyze"}, WorkerType::kMotion, 0.10},
       {"train", {"synth-dataset"}, WorkerType::kTraining, 0.60},
       {"solve", {"train"}, WorkerType::kMotion, 0.20},
       {"export", {"solve"}, WorkerType::kMotion, 0.05},

@@ -34,8 +34,16 @@ double Norm(const std::vector<float>& v) {
   return std::sqrt(s);
 }
 
-// Job overrides: 0 keeps the server default.
-AnalyzeStageOptions Effective(AnalyzeStageOptions o, const v1::AvatarOptions& ao) {
+// Job overrides: 0 keeps the server default. Motion capture tracks whatever frames show a
+// face (lost frames are marked, not fatal) and holds nothing out.
+AnalyzeStageOptions Effective(AnalyzeStageOptions o, const v1::StageRequest& request) {
+  if (request.kind() == v1::TRACK_MOTION) {
+    o.min_usable_frames = 1;
+    o.min_yaw_coverage_deg = 0;
+    o.holdout_fraction = 0;
+    return o;
+  }
+  const v1::AvatarOptions& ao = request.avatar_options();
   if (ao.min_usable_frames() > 0) o.min_usable_frames = ao.min_usable_frames();
   if (ao.min_yaw_coverage_deg() != 0) o.min_yaw_coverage_deg = ao.min_yaw_coverage_deg();
   if (ao.holdout_fraction() != 0) o.holdout_fraction = ao.holdout_fraction();
@@ -46,7 +54,7 @@ AnalyzeStageOptions Effective(AnalyzeStageOptions o, const v1::AvatarOptions& ao
 
 absl::StatusOr<StageResult> RunAnalyzeStage(const AnalyzeStageOptions& base,
                                             const StageContext& ctx) {
-  const AnalyzeStageOptions options = Effective(base, ctx.request->avatar_options());
+  const AnalyzeStageOptions options = Effective(base, *ctx.request);
   std::map<std::string, std::string> manifests = ctx.InputsWithPrefix("ingest.manifest.");
   if (manifests.empty()) return absl::FailedPreconditionError("analyze: no ingested video");
   if (options.holdout_fraction >= 0.5) {
@@ -135,9 +143,14 @@ absl::StatusOr<StageResult> RunAnalyzeStage(const AnalyzeStageOptions& base,
 
   // 2. Gates: enough usable frames, enough pose coverage.
   const int usable = static_cast<int>(set.frames.size());
+  std::string reasons;
+  for (const auto& [r, n] : drop_counts) absl::StrAppend(&reasons, reasons.empty() ? "" : ", ", n, " ", r);
+  if (usable == 0) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "no usable face in ", total_frames, " frames (", reasons,
+        "); record the face well lit, filling a good part of the frame"));
+  }
   if (usable < options.min_usable_frames) {
-    std::string reasons;
-    for (const auto& [r, n] : drop_counts) absl::StrAppend(&reasons, reasons.empty() ? "" : ", ", n, " ", r);
     return absl::FailedPreconditionError(absl::StrCat(
         "only ", usable, " usable frames in ", total_frames, " (", reasons.empty() ? "none dropped" : reasons,
         "); need >= ", options.min_usable_frames,

@@ -1,2 +1,4 @@
-# Motion worker stages.
-avatar_library(avatar_motion SRCS motion_stages.cc DEPS avatar_stage)
+# Motion worker stages: synth-dataset, solve (landmark solver), export (METHOD.md §7–9).
+avatar_library(avatar_motion SRCS motion_stages.cc motion_head.cc
+  DEPS avatar_stage avatar_motion_lib avatar_fit avatar_media avatar_gltf avatar_rig
+       avatar_head avatar_render nlohmann_json::nlohmann_json)

@@ -1,7 +1,274 @@
 #include "services/motion/motion_stages.h"
 
-namespace avatar {
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
 
-void RegisterMotionStages(const MotionStageOptions&, StageRegistry*) {}
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/fit/rigid_fit.h"
+#include "common/media/frame_manifest.h"
+#include "common/motion/performance.h"
+#include "common/render/renderer.h"
+#include "common/util/status_macros.h"
+#include "services/motion/motion_head.h"
+#include "services/stage/stage_io.h"
+
+namespace avatar {
+namespace {
+
+using nlohmann::json;
+
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+// Head frame (+Y up, +Z toward the viewer) <-> camera frame (y down, looking down +z).
+const Eigen::Matrix3d& Flip() {
+  static const Eigen::Matrix3d f = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  return f;
+}
+
+// cam_from_head -> the performance pose: parent = a frontal camera's frame in head axes
+// (parent_from_head = F * cam_from_head), R = Ry(yaw) Rx(pitch) Rz(roll).
+void PoseFromCamera(const Eigen::Isometry3d& cam_from_head, motion::FrameSolve* f) {
+  const Eigen::Matrix3d r = Flip() * cam_from_head.linear();
+  f->pitch_deg = std::asin(std::clamp(-r(1, 2), -1.0, 1.0)) * kRadToDeg;
+  f->yaw_deg = std::atan2(r(0, 2), r(2, 2)) * kRadToDeg;
+  f->roll_deg = std::atan2(r(1, 0), r(1, 1)) * kRadToDeg;
+  f->translation_m = Flip() * cam_from_head.translation();
+}
+
+Eigen::Isometry3d CameraFromPose(const motion::FrameSolve& f) {
+  const double d = M_PI / 180.0;
+  Eigen::Isometry3d parent_from_head = Eigen::Isometry3d::Identity();
+  parent_from_head.linear() = (Eigen::AngleAxisd(f.yaw_deg * d, Eigen::Vector3d::UnitY()) *
+                               Eigen::AngleAxisd(f.pitch_deg * d, Eigen::Vector3d::UnitX()) *
+                               Eigen::AngleAxisd(f.roll_deg * d, Eigen::Vector3d::UnitZ()))
+                                  .toRotationMatrix();
+  parent_from_head.translation() = f.translation_m;
+  Eigen::Isometry3d cam_from_parent = Eigen::Isometry3d::Identity();
+  cam_from_parent.linear() = Flip();
+  return cam_from_parent * parent_from_head;
+}
+
+// The one video of a TrackMotion job and its frame manifest.
+absl::StatusOr<media::FrameManifest> JobManifest(const StageContext& ctx) {
+  std::map<std::string, std::string> manifests = ctx.InputsWithPrefix("ingest.manifest.");
+  if (manifests.size() != 1) {
+    return absl::FailedPreconditionError(absl::StrCat("motion capture tracks one video; the job has ",
+                                                      manifests.size()));
+  }
+  const std::string& key = manifests.begin()->second;
+  return media::ReadFrameManifest(ctx.store, key.substr(0, key.rfind('/')));
+}
+
+double ClipFps(const media::FrameManifest& m) {
+  std::vector<double> dt;
+  for (size_t i = 1; i < m.frames.size(); ++i) dt.push_back(m.frames[i].timestamp_s - m.frames[i - 1].timestamp_s);
+  if (dt.empty()) return 30.0;
+  std::nth_element(dt.begin(), dt.begin() + dt.size() / 2, dt.end());
+  const double median = dt[dt.size() / 2];
+  return median > 1e-4 ? std::clamp(1.0 / median, 1.0, 240.0) : 30.0;
+}
+
+bool FaceUsable(const json& frame) {
+  if (!frame.contains("landmarks") || frame["landmarks"].size() != 68) return false;
+  const std::string dropped = frame.value("dropped", "");
+  return dropped != "no_face" && dropped != "landmarks_unstable" && dropped != "multiple_faces";
+}
+
+}  // namespace
+
+std::string EffectiveSolver(const v1::StageRequest& request) {
+  const std::string& s = request.motion_options().solver();
+  return s.empty() ? "regressor" : s;
+}
+
+bool SolverAvailable(const std::string& solver) { return solver == "landmarks"; }
+
+absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions&, const StageContext& ctx) {
+  const std::string solver = EffectiveSolver(*ctx.request);
+  if (!SolverAvailable(solver)) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "solver '", solver, "' not available in this build; use --solver=landmarks"));
+  }
+  // The landmark fitter needs no synthetic set (the segmentation deepfake solvers do).
+  StageResult result;
+  result.outputs["skipped"] = "solver=landmarks needs no synthetic segmentation set";
+  ctx.Report(1.0, result.outputs["skipped"]);
+  return result;
+}
+
+absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, const StageContext& ctx) {
+  const std::string solver = EffectiveSolver(*ctx.request);
+  if (!SolverAvailable(solver)) {
+    return absl::FailedPreconditionError(absl::StrCat("solver '", solver, "' not available in this build"));
+  }
+  ASSIGN_OR_RETURN(media::FrameManifest manifest, JobManifest(ctx));
+  ASSIGN_OR_RETURN(std::string analysis_key, ctx.Input("analyze.analysis"));
+  ASSIGN_OR_RETURN(json analysis, GetJson(ctx.store, analysis_key));
+  ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
+  std::map<int, const json*> by_frame;
+  for (const json& f : analysis.at("frames")) by_frame[f.value("frame", -1)] = &f;
+
+  motion::Performance perf;
+  perf.fps = ClipFps(manifest);
+  perf.solver = "landmarks";
+  std::optional<Eigen::Isometry3d> last_pose;
+  std::optional<Eigen::VectorXf> last_weights;
+  int found = 0;
+  double rms_sum = 0;
+  const size_t n = manifest.frames.size();
+  for (size_t i = 0; i < n; ++i) {
+    RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
+    const media::FrameEntry& fe = manifest.frames[i];
+    motion::FrameSolve fs;
+    fs.time_s = fe.timestamp_s;
+    auto it = by_frame.find(fe.index);
+    if (it != by_frame.end() && FaceUsable(*it->second)) {
+      fit::Landmarks68 lm;
+      const json& pts = it->second->at("landmarks");
+      for (int k = 0; k < 68; ++k) lm[k] = {pts[k][0].get<double>(), pts[k][1].get<double>()};
+      auto fitted = fitter.Fit(lm, fe.width, fe.height, options.landmark_fit, last_pose, last_weights);
+      if (fitted.ok()) {
+        fs.face_found = true;
+        PoseFromCamera(fitted->pose.camera.cam_from_world, &fs);
+        RETURN_IF_ERROR(motion::SetWeights(fitted->weights, &fs));
+        last_pose = fitted->pose.camera.cam_from_world;
+        last_weights = fitted->weights;
+        rms_sum += fitted->pose.rms_iod;
+        ++found;
+      }
+    }
+    if (!fs.face_found) {
+      // The track restarts from scratch when the face comes back.
+      last_pose.reset();
+      last_weights.reset();
+    }
+    perf.frames.push_back(fs);
+    if (i % 10 == 0 || i + 1 == n) {
+      ctx.Report(static_cast<double>(i + 1) / n, absl::StrFormat("solved %d of %d frames (%d with a face)",
+                                                              static_cast<int>(i + 1), static_cast<int>(n), found));
+    }
+  }
+  if (found == 0) {
+    return absl::FailedPreconditionError(absl::StrCat("no face to track in ", n, " frames"));
+  }
+  ASSIGN_OR_RETURN(std::string perf_json, motion::WritePerformanceJson(perf));
+  RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
+  const std::string perf_key = ctx.output_prefix() + "performance.json";
+  RETURN_IF_ERROR(ctx.store->Put(perf_key, perf_json).status());
+  const std::string report_key = ctx.output_prefix() + "report.json";
+  RETURN_IF_ERROR(PutJson(ctx.store, report_key,
+                          {{"solver", perf.solver},
+                           {"frames", n},
+                           {"frames_with_face", found},
+                           {"mean_landmark_rms_iod", rms_sum / found},
+                           {"fps", perf.fps},
+                           {"head", head.is_avatar ? "avatar" : "template"}}));
+  StageResult result;
+  result.outputs["performance"] = perf_key;
+  result.AddArtifact("solve/report.json", report_key, "application/json");
+  return result;
+}
+
+absl::StatusOr<StageResult> RunMotionExportStage(const MotionStageOptions& options,
+                                                 const StageContext& ctx) {
+  ASSIGN_OR_RETURN(std::string perf_key, ctx.Input("solve.performance"));
+  ASSIGN_OR_RETURN(std::string perf_json, ctx.store->Get(perf_key));
+  ASSIGN_OR_RETURN(motion::Performance perf, motion::ReadPerformanceJson(perf_json));
+  ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  ASSIGN_OR_RETURN(media::FrameManifest manifest, JobManifest(ctx));
+  if (manifest.frames.size() != perf.frames.size()) {
+    return absl::DataLossError("the solve does not match the video's frames");
+  }
+  RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
+  const std::string& out = ctx.output_prefix();
+  StageResult result;
+
+  ASSIGN_OR_RETURN(std::string glb, motion::AnimateAvatarGlb(head.glb, perf));
+  RETURN_IF_ERROR(ctx.store->Put(out + "performance.glb", glb).status());
+  result.AddArtifact("performance.glb", out + "performance.glb", "model/gltf-binary");
+  ASSIGN_OR_RETURN(std::string csv, motion::WriteLiveLinkCsv(perf));
+  RETURN_IF_ERROR(ctx.store->Put(out + "performance.csv", csv).status());
+  result.AddArtifact("export/performance.csv", out + "performance.csv", "text/csv");
+  RETURN_IF_ERROR(ctx.store->Put(out + "performance.json", perf_json).status());
+  result.AddArtifact("export/performance.json", out + "performance.json", "application/json");
+  ctx.Report(0.1, "performance.glb, CSV and JSON written");
+
+  // Preview: input | segmentation contours of the solved head over the input | the avatar.
+  motion::PreviewOptions popts = options.preview;
+  popts.fps = std::min(perf.fps, options.preview_max_fps);
+  const int step = std::max(1, static_cast<int>(std::lround(perf.fps / popts.fps)));
+  popts.fps = perf.fps / step;
+  const std::string video_path = ctx.scratch_dir + "/preview.mp4";
+  ASSIGN_OR_RETURN(auto writer, motion::PreviewVideoWriter::Open(video_path, popts));
+  render::Renderer renderer;
+  render::RenderMesh rm;
+  rm.uvs = head.mesh.uvs;
+  rm.triangles = head.mesh.triangles;
+  rm.triangle_region.resize(head.mesh.triangle_region.size());
+  for (size_t t = 0; t < rm.triangle_region.size(); ++t) {
+    rm.triangle_region[t] = static_cast<uint8_t>(head.mesh.triangle_region[t]);
+  }
+  render::RenderOptions ro;
+  ro.supersampling = 1;
+  ro.output_uv = false;
+  ro.output_depth = false;
+  ro.output_normals = false;
+  ro.output_triangle_ids = false;
+  fit::RigidFitOptions lens;  // the fitter's assumed lens
+  Eigen::Matrix3Xf posed;
+  render::RenderOutputs ren;
+  for (size_t i = 0; i < perf.frames.size(); i += step) {
+    RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
+    const motion::FrameSolve& fs = perf.frames[i];
+    motion::PreviewFrame pf;
+    ASSIGN_OR_RETURN(pf.input_bgr, media::LoadFrame(ctx.store, manifest.frames[i]));
+    pf.face_found = fs.face_found;
+    if (fs.face_found) {
+      const double s = static_cast<double>(popts.panel_height) / pf.input_bgr.rows;
+      render::Camera cam = render::Camera::FromFov(pf.input_bgr.cols, pf.input_bgr.rows,
+                                                   lens.fov_x_deg, CameraFromPose(fs));
+      cam.width = std::max(1, static_cast<int>(std::lround(cam.width * s)));
+      cam.height = popts.panel_height;
+      cam.fx *= s;
+      cam.fy *= s;
+      cam.cx = (cam.cx + 0.5) * s - 0.5;
+      cam.cy = (cam.cy + 0.5) * s - 0.5;
+      Eigen::VectorXf w = Eigen::Map<const Eigen::VectorXf>(fs.weights.data(), fs.weights.size());
+      RETURN_IF_ERROR(rig::EvaluateRig(head.rig, w, &posed));
+      rm.positions = posed;
+      RETURN_IF_ERROR(renderer.Render(rm, cam, nullptr, nullptr, ro, {}, &ren));
+      pf.labels = ren.labels;
+      pf.avatar = ren.color;
+    }
+    RETURN_IF_ERROR(writer->Add(pf));
+    ctx.Report(0.1 + 0.85 * (i + 1) / perf.frames.size(), "rendering the preview");
+  }
+  RETURN_IF_ERROR(writer->Close());
+  std::ifstream f(video_path, std::ios::binary);
+  std::stringstream bytes;
+  bytes << f.rdbuf();
+  RETURN_IF_ERROR(ctx.store->Put(out + "preview.mp4", bytes.str()).status());
+  result.AddArtifact("export/preview.mp4", out + "preview.mp4", "video/mp4");
+  return result;
+}
+
+void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* registry) {
+  auto add = [&](const char* name, absl::StatusOr<StageResult> (*fn)(const MotionStageOptions&,
+                                                                      const StageContext&)) {
+    registry->Register(name, std::make_unique<FunctionStage>(
+                                 [options, fn](const StageContext& c) { return fn(options, c); }));
+  };
+  add("synth-dataset", &RunSynthDatasetStage);
+  add("solve", &RunSolveStage);
+  add("export", &RunMotionExportStage);
+}
 
 }  // namespace avatar

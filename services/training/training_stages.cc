@@ -72,6 +72,12 @@ absl::StatusOr<std::vector<cv::Mat>> LoadRenders(ObjectStore* store, const std::
 absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
                                           const StageContext& ctx) {
   if (ctx.request->kind() != v1::CREATE_AVATAR) {
+    if (ctx.Input("synth-dataset.skipped").ok()) {
+      // The landmark solver needs no segmentation deepfake.
+      StageResult skipped;
+      skipped.outputs["skipped"] = "no segmentation deepfake needed for this solver";
+      return skipped;
+    }
     return absl::FailedPreconditionError(
         "train for motion capture needs the segmentation dataset (synth-dataset stage)");
   }

@@ -84,7 +84,9 @@ TEST(AvatardBinaryTest, SigtermMidStageThenResume) {
   ASSERT_TRUE(done.ok()) << done.status();
   EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED);
   EXPECT_EQ(done->stages(0).attempts(), 2);
-  EXPECT_EQ(done->error_message(), "stage 'synth-dataset' not available in this build");
+  // This build's motion capture has only the landmark solver (the default is the regressor).
+  EXPECT_EQ(done->error_message(),
+            "solver 'regressor' not available in this build; use --solver=landmarks");
   kill(pid, SIGTERM);
   EXPECT_EQ(WaitExit(pid, kMaxShutdownSeconds), 0);
 }

@@ -47,23 +47,20 @@ v1::Job PollJob(AvatarClient* client, const std::string& id,
   return job;
 }
 
-// The first stage that did not succeed must be the one the job failed on, with the exact
-// "not available in this build" error (stages later issues add).
-void ExpectEndsAtMissingStage(const v1::Job& job) {
+// TrackMotion with the default solver: this build has only the landmark solver, so the job
+// ends at synth-dataset with the exact FAILED_PRECONDITION, the later stages skipped.
+constexpr char kNoRegressor[] =
+    "solver 'regressor' not available in this build; use --solver=landmarks";
+
+void ExpectEndsAtUnavailableSolver(const v1::Job& job) {
   ASSERT_EQ(job.state(), v1::FAILED) << job.DebugString();
-  int first_missing = -1;
-  for (int i = 0; i < job.stages_size(); ++i) {
-    if (job.stages(i).state() != v1::STAGE_SUCCEEDED) {
-      first_missing = i;
-      break;
-    }
-  }
-  ASSERT_GE(first_missing, 1) << "ingest must have succeeded: " << job.DebugString();
   EXPECT_EQ(job.error_code(), "FAILED_PRECONDITION");
-  EXPECT_EQ(job.error_message(), absl::StrCat("stage '", job.stages(first_missing).name(),
-                                              "' not available in this build"));
-  EXPECT_EQ(job.stages(first_missing).state(), v1::STAGE_FAILED);
-  for (int i = first_missing + 1; i < job.stages_size(); ++i) {
+  EXPECT_EQ(job.error_message(), kNoRegressor);
+  const int at = StageIndex(job, "synth-dataset");
+  ASSERT_GE(at, 1);
+  for (int i = 0; i < at; ++i) EXPECT_EQ(job.stages(i).state(), v1::STAGE_SUCCEEDED);
+  EXPECT_EQ(job.stages(at).state(), v1::STAGE_FAILED);
+  for (int i = at + 1; i < job.stages_size(); ++i) {
     EXPECT_EQ(job.stages(i).state(), v1::STAGE_SKIPPED) << job.stages(i).name();
   }
 }
@@ -231,7 +228,7 @@ TEST(PlatformTest, VideoWithNoFaceFailsAnalyze) {
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   TestServer server;
   ExpectFailedAtAnalyze(RunAvatarJob(server, clip, v1::AvatarOptions()),
-                        "only 0 usable frames in 50 (50 no_face); need >= 50");
+                        "no usable face in 50 frames (50 no_face)");
 }
 
 TEST(PlatformTest, ShortVideoFailsWithFrameCount) {
@@ -250,6 +247,83 @@ TEST(PlatformTest, FrontalOnlyVideoFailsPoseCoverage) {
   TestServer server;
   ExpectFailedAtAnalyze(RunAvatarJob(server, TestDataPath("grid/bbaf2n.mpg"), v1::AvatarOptions()),
                         "no frames with |yaw| >= 15° (largest ");
+}
+
+TEST(PlatformTest, TrackMotionWithLandmarkSolver) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  ASSERT_TRUE(video.ok()) << video.status();
+  v1::MotionOptions mo;
+  mo.set_solver("landmarks");
+  auto job = client->TrackMotion(video->video_id(), "", mo);
+  ASSERT_TRUE(job.ok()) << job.status();
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  ASSERT_EQ(done->state(), v1::SUCCEEDED) << done->DebugString();
+  TempDir out;
+  // The animated template: valid glTF with one key per frame.
+  const std::string glb = out.path() + "/performance.glb";
+  ASSERT_TRUE(client->Download(job->job_id(), "performance.glb", glb).ok());
+  auto vr = gltf::RunGltfValidator(glb);
+  ASSERT_TRUE(vr.ok()) << vr.status();
+  EXPECT_EQ((*vr)["issues"]["numErrors"], 0) << vr->dump(1);
+  auto parsed = gltf::LoadAvatarGlb(glb);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  ASSERT_EQ(parsed->model.animations.size(), 1u);
+  // Curves: every GRID frame has a face; the JSON and the Live Link CSV agree on it.
+  ASSERT_TRUE(client->Download(job->job_id(), "export/performance.json", out.path() + "/p.json").ok());
+  auto perf = nlohmann::json::parse(ReadFileOrDie(out.path() + "/p.json"));
+  ASSERT_EQ(perf["frames"].size(), 75u);
+  for (const auto& f : perf["frames"]) {
+    ASSERT_TRUE(f["face_found"].get<bool>());
+    EXPECT_LT(std::abs(f["yaw_deg"].get<double>()), 20.0);  // a frontal speaker
+    EXPECT_EQ(f["weights"].size(), 52u);
+  }
+  ASSERT_TRUE(client->Download(job->job_id(), "export/performance.csv", out.path() + "/p.csv").ok());
+  const std::string csv = ReadFileOrDie(out.path() + "/p.csv");
+  EXPECT_EQ(csv.rfind("Timecode,BlendShapeCount,EyeBlinkLeft,", 0), 0u) << csv.substr(0, 80);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 76);  // header + 75 frames
+  ASSERT_TRUE(client->Download(job->job_id(), "export/preview.mp4", out.path() + "/p.mp4").ok());
+  EXPECT_EQ(ReadFileOrDie(out.path() + "/p.mp4").substr(4, 4), "ftyp");
+  ASSERT_TRUE(client->Download(job->job_id(), "solve/report.json", out.path() + "/r.json").ok());
+  auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
+  EXPECT_EQ(report["frames_with_face"], 75);
+  EXPECT_LT(report["mean_landmark_rms_iod"].get<double>(), 0.06);
+}
+
+TEST(PlatformTest, TrackMotionDefaultSolverIsNotInThisBuild) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  ASSERT_TRUE(video.ok()) << video.status();
+  auto job = client->TrackMotion(video->video_id(), "", v1::MotionOptions());
+  ASSERT_TRUE(job.ok()) << job.status();
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  ExpectEndsAtUnavailableSolver(*done);
+}
+
+TEST(PlatformTest, TrackMotionWithoutFaceFails) {
+  TempDir dir;
+  const std::string clip = dir.path() + "/noface.mp4";
+  ASSERT_EQ(std::system(absl::StrCat("ffmpeg -nostdin -y -loglevel error -f lavfi -i "
+                                     "testsrc=size=320x240:rate=25 -t 1 -c:v mpeg4 ", clip)
+                            .c_str()),
+            0);
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(clip);
+  ASSERT_TRUE(video.ok()) << video.status();
+  v1::MotionOptions mo;
+  mo.set_solver("landmarks");
+  auto job = client->TrackMotion(video->video_id(), "", mo);
+  ASSERT_TRUE(job.ok());
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  EXPECT_EQ(done->error_code(), "FAILED_PRECONDITION");
+  EXPECT_NE(done->error_message().find("no usable face in 25 frames (25 no_face)"), std::string::npos)
+      << done->error_message();
 }
 
 TEST(PlatformTest, SeveralVideosInOneJob) {
@@ -324,7 +398,7 @@ TEST(PlatformTest, CoordinatorRestartResumesJob) {
   ASSERT_TRUE(done.ok()) << done.status();
   EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED);
   EXPECT_EQ(done->stages(0).attempts(), 2);
-  ExpectEndsAtMissingStage(*done);
+  ExpectEndsAtUnavailableSolver(*done);
 }
 
 TEST(PlatformTest, IdempotencyKeyAndPaging) {

@@ -1,0 +1,27 @@
+// The head a TrackMotion job animates: the avatar's personalised mesh (from its GLB, template
+// topology) or the template head, with the ARKit rig built on it.
+#ifndef AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
+#define AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "common/head/head_mesh.h"
+#include "common/rig/rig.h"
+#include "services/stage/stage.h"
+
+namespace avatar {
+
+struct MotionHead {
+  head::HeadMesh mesh;
+  rig::Rig rig;
+  std::string glb;  // the GLB to animate: the avatar's, or the exported template
+  bool is_avatar = false;
+};
+
+// FAILED_PRECONDITION when the avatar's GLB is not one of ours (no rig, other topology).
+absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx);
+
+}  // namespace avatar
+
+#endif  // AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
