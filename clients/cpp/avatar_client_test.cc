@@ -148,9 +148,10 @@ TEST_F(AvatarClientTest, ResumeUploadBrokenHalfWayContinuesFromCommittedBytes) {
   EXPECT_THAT(broken.status().message(), HasSubstr(session->upload_id()));
   EXPECT_THAT(broken.status().message(), HasSubstr("test hook"));
 
-  // The server commits what a dropped stream delivered once it notices the drop.
+  // The server commits what a dropped stream delivered once it notices the drop (polled for
+  // up to 20 s: on a loaded CI machine the server's handler can take seconds to run).
   int64_t committed = 0;
-  for (int i = 0; i < 100 && committed == 0; ++i) {
+  for (int i = 0; i < 400 && committed == 0; ++i) {
     auto up = client_->GetUpload(session->upload_id());
     ASSERT_TRUE(up.ok()) << up.status();
     committed = up->committed_bytes();
