@@ -2,3 +2,7 @@
 avatar_library(avatar_motion SRCS motion_stages.cc motion_head.cc
   DEPS avatar_stage avatar_motion_lib avatar_fit avatar_media avatar_gltf avatar_rig
        avatar_head avatar_render nlohmann_json::nlohmann_json)
+
+# Synthetic ground-truth evaluation of the motion solvers (issue #7).
+add_executable(motion_eval motion_eval_main.cc)
+target_link_libraries(motion_eval PRIVATE avatar_motion avatar_face absl::flags absl::flags_parse)

@@ -1,5 +1,8 @@
 #include "services/motion/motion_head.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "absl/strings/str_cat.h"
 #include "common/gltf/gltf_export.h"
 #include "common/gltf/gltf_load.h"
@@ -7,6 +10,38 @@
 #include "common/util/status_macros.h"
 
 namespace avatar {
+namespace {
+
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+// Head frame (+Y up, +Z toward the viewer) <-> camera frame (y down, looking down +z).
+const Eigen::Matrix3d& Flip() {
+  static const Eigen::Matrix3d f = Eigen::Vector3d(1, -1, -1).asDiagonal();
+  return f;
+}
+
+}  // namespace
+
+void PoseFromCamera(const Eigen::Isometry3d& cam_from_head, motion::FrameSolve* f) {
+  const Eigen::Matrix3d r = Flip() * cam_from_head.linear();
+  f->pitch_deg = std::asin(std::clamp(-r(1, 2), -1.0, 1.0)) * kRadToDeg;
+  f->yaw_deg = std::atan2(r(0, 2), r(2, 2)) * kRadToDeg;
+  f->roll_deg = std::atan2(r(1, 0), r(1, 1)) * kRadToDeg;
+  f->translation_m = Flip() * cam_from_head.translation();
+}
+
+Eigen::Isometry3d CameraFromPose(const motion::FrameSolve& f) {
+  const double d = M_PI / 180.0;
+  Eigen::Isometry3d parent_from_head = Eigen::Isometry3d::Identity();
+  parent_from_head.linear() = (Eigen::AngleAxisd(f.yaw_deg * d, Eigen::Vector3d::UnitY()) *
+                               Eigen::AngleAxisd(f.pitch_deg * d, Eigen::Vector3d::UnitX()) *
+                               Eigen::AngleAxisd(f.roll_deg * d, Eigen::Vector3d::UnitZ()))
+                                  .toRotationMatrix();
+  parent_from_head.translation() = f.translation_m;
+  Eigen::Isometry3d cam_from_parent = Eigen::Isometry3d::Identity();
+  cam_from_parent.linear() = Flip();
+  return cam_from_parent * parent_from_head;
+}
 
 absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx) {
   MotionHead h;

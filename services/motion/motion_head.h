@@ -6,7 +6,10 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include <Eigen/Geometry>
+
 #include "common/head/head_mesh.h"
+#include "common/motion/performance.h"
 #include "common/rig/rig.h"
 #include "services/stage/stage.h"
 
@@ -21,6 +24,12 @@ struct MotionHead {
 
 // FAILED_PRECONDITION when the avatar's GLB is not one of ours (no rig, other topology).
 absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx);
+
+// cam_from_head (a fit's camera) <-> the performance pose (motion/performance.h: parent =
+// a frontal camera's frame in head axes, parent_from_head = F * cam_from_head with
+// F = diag(1, -1, -1), R = Ry(yaw) Rx(pitch) Rz(roll)).
+void PoseFromCamera(const Eigen::Isometry3d& cam_from_head, motion::FrameSolve* frame);
+Eigen::Isometry3d CameraFromPose(const motion::FrameSolve& frame);
 
 }  // namespace avatar
 
