@@ -8,48 +8,13 @@
 #include "absl/strings/str_format.h"
 #include "common/head/head_mesh.h"
 #include "common/render/image_io.h"
+#include "common/render/dataset_json.h"
 #include "common/util/status_macros.h"
 
 namespace avatar::motion {
 namespace {
 
 using nlohmann::json;
-
-std::string Join(absl::string_view prefix, absl::string_view rel) {
-  return absl::StrCat(prefix, "/", rel);
-}
-
-json CameraJson(const render::Camera& c) {
-  json rot = json::array();
-  for (int r = 0; r < 3; ++r) {
-    for (int k = 0; k < 3; ++k) rot.push_back(c.cam_from_world.linear()(r, k));
-  }
-  const Eigen::Vector3d t = c.cam_from_world.translation();
-  return {{"width", c.width},   {"height", c.height}, {"fx", c.fx},
-          {"fy", c.fy},         {"cx", c.cx},         {"cy", c.cy},
-          {"near_m", c.near_m}, {"cam_from_head", {{"rotation", rot},
-                                                   {"translation", {t.x(), t.y(), t.z()}}}}};
-}
-
-render::Camera CameraFromJson(const json& j) {
-  render::Camera c;
-  c.width = j.at("width").get<int>();
-  c.height = j.at("height").get<int>();
-  c.fx = j.at("fx").get<double>();
-  c.fy = j.at("fy").get<double>();
-  c.cx = j.at("cx").get<double>();
-  c.cy = j.at("cy").get<double>();
-  c.near_m = j.at("near_m").get<double>();
-  const json& rot = j.at("cam_from_head").at("rotation");
-  const json& t = j.at("cam_from_head").at("translation");
-  Eigen::Matrix3d r;
-  for (int i = 0; i < 9; ++i) r(i / 3, i % 3) = rot.at(i).get<double>();
-  c.cam_from_world = Eigen::Isometry3d::Identity();
-  c.cam_from_world.linear() = r;
-  c.cam_from_world.translation() << t.at(0).get<double>(), t.at(1).get<double>(),
-      t.at(2).get<double>();
-  return c;
-}
 
 json OptionsJson(const RandomRigSetOptions& o) {
   json max_active = json::object();
@@ -95,9 +60,10 @@ absl::Status SegSetWriter::Add(const SegSample& s) {
   info.camera = s.camera;
   info.landmarks_head = s.landmarks_head;
   info.landmarks = s.landmarks;
-  const std::string dir = Join(dataset_.prefix, absl::StrFormat("samples/%06d", s.params.index));
-  info.segmentation_key = Join(dir, "segmentation.png");
-  info.labels_key = Join(dir, "labels.png");
+  const std::string dir =
+      render::JoinKey(dataset_.prefix, absl::StrFormat("samples/%06d", s.params.index));
+  info.segmentation_key = render::JoinKey(dir, "segmentation.png");
+  info.labels_key = render::JoinKey(dir, "labels.png");
   auto seg = render::EncodePng(s.segmentation);
   if (!seg.ok()) return Annotate(seg.status(), "encoding segmentation");
   auto labels = render::EncodePng(s.labels);
@@ -130,17 +96,7 @@ absl::StatusOr<ObjectInfo> SegSetWriter::Finish() {
   json samples = json::array();
   const size_t rel_start = dataset_.prefix.size() + 1;
   for (const SegSampleInfo& s : dataset_.samples) {
-    json lms = json::array();
-    for (size_t k = 0; k < s.landmarks.size(); ++k) {
-      const render::ProjectedLandmark& l = s.landmarks[k];
-      json lm = {{"x", l.pixel.x()}, {"y", l.pixel.y()}, {"depth", l.depth},
-                 {"visible", l.visible}, {"in_front", l.in_front}};
-      if (k < s.landmarks_head.size()) {
-        const Eigen::Vector3f& p = s.landmarks_head[k];
-        lm["head"] = {p.x(), p.y(), p.z()};
-      }
-      lms.push_back(std::move(lm));
-    }
+    json lms = render::LandmarksToJson(s.landmarks, s.landmarks_head);
     json w = json::array();
     for (int k = 0; k < s.params.weights.size(); ++k) w.push_back(s.params.weights[k]);
     samples.push_back({{"index", s.params.index},
@@ -148,7 +104,7 @@ absl::StatusOr<ObjectInfo> SegSetWriter::Finish() {
                        {"yaw_deg", s.params.yaw_deg},
                        {"roll_deg", s.params.roll_deg},
                        {"weights", std::move(w)},
-                       {"camera", CameraJson(s.camera)},
+                       {"camera", render::CameraToJson(s.camera)},
                        {"files",
                         {{"segmentation", s.segmentation_key.substr(rel_start)},
                          {"labels", s.labels_key.substr(rel_start)}}},
@@ -171,7 +127,7 @@ absl::StatusOr<ObjectInfo> SegSetWriter::Finish() {
         {"labels_png", "8-bit grey region label, 255 = background"}}},
       {"regions", std::move(regions)},
       {"samples", std::move(samples)}};
-  const std::string key = Join(dataset_.prefix, "manifest.json");
+  const std::string key = render::JoinKey(dataset_.prefix, "manifest.json");
   auto put = store_->Put(key, manifest.dump(1));
   if (!put.ok()) return Annotate(put.status(), absl::StrCat("writing ", key));
   return put;
@@ -183,7 +139,8 @@ absl::StatusOr<ObjectInfo> WriteRandomRigSet(const head::HeadMesh& head, const r
                                              const CancelToken* cancel,
                                              const ProgressFn& progress) {
   if (store == nullptr) return absl::InvalidArgumentError("WriteRandomRigSet: null store");
-  RETURN_IF_ERROR(Annotate(ValidateKey(Join(prefix, "manifest.json")), "segset prefix"));
+  RETURN_IF_ERROR(
+      Annotate(ValidateKey(render::JoinKey(prefix, "manifest.json")), "segset prefix"));
   SegSetWriter writer(store, std::string(prefix), options);
   RETURN_IF_ERROR(RenderRandomRigSet(
       head, rig, options, [&](SegSample&& s) { return writer.Add(s); }, cancel, progress));
@@ -192,7 +149,7 @@ absl::StatusOr<ObjectInfo> WriteRandomRigSet(const head::HeadMesh& head, const r
 
 absl::StatusOr<SegSetDataset> ReadSegSetManifest(ObjectStore* store, absl::string_view prefix) {
   if (store == nullptr) return absl::InvalidArgumentError("ReadSegSetManifest: null store");
-  const std::string key = Join(prefix, "manifest.json");
+  const std::string key = render::JoinKey(prefix, "manifest.json");
   auto bytes = store->Get(key);
   if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
   SegSetDataset ds;
@@ -220,23 +177,12 @@ absl::StatusOr<SegSetDataset> ReadSegSetManifest(ObjectStore* store, absl::strin
       }
       info.params.weights.resize(rig::kNumArkitShapes);
       for (int k = 0; k < rig::kNumArkitShapes; ++k) info.params.weights[k] = w[k].get<float>();
-      info.camera = CameraFromJson(s.at("camera"));
+      info.camera = render::CameraFromJson(s.at("camera"));
       const json& files = s.at("files");
-      info.segmentation_key = Join(prefix, files.at("segmentation").get<std::string>());
-      info.labels_key = Join(prefix, files.at("labels").get<std::string>());
-      for (const json& l : s.at("landmarks")) {
-        render::ProjectedLandmark lm;
-        lm.pixel = {l.at("x").get<float>(), l.at("y").get<float>()};
-        lm.depth = l.at("depth").get<float>();
-        lm.visible = l.at("visible").get<bool>();
-        lm.in_front = l.at("in_front").get<bool>();
-        info.landmarks.push_back(lm);
-        if (l.contains("head")) {
-          const json& h = l.at("head");
-          info.landmarks_head.emplace_back(h.at(0).get<float>(), h.at(1).get<float>(),
-                                           h.at(2).get<float>());
-        }
-      }
+      info.segmentation_key =
+          render::JoinKey(prefix, files.at("segmentation").get<std::string>());
+      info.labels_key = render::JoinKey(prefix, files.at("labels").get<std::string>());
+      render::LandmarksFromJson(s.at("landmarks"), &info.landmarks, &info.landmarks_head);
       ds.samples.push_back(std::move(info));
     }
     if (j.at("count").get<size_t>() != ds.samples.size()) {

@@ -2,7 +2,7 @@
 # turntable synthetic dataset built on it.
 avatar_library(avatar_render
   SRCS camera.cc render_mesh.cc primitives.cc thread_pool.cc raster.cc resolve.cc renderer.cc
-       image_io.cc turntable.cc turntable_dataset.cc
+       image_io.cc turntable.cc turntable_dataset.cc dataset_json.cc
   DEPS avatar_util avatar_head avatar_objstore absl::status absl::statusor absl::strings
        absl::str_format absl::span Eigen3::Eigen OpenImageIO::OpenImageIO
        nlohmann_json::nlohmann_json Threads::Threads)

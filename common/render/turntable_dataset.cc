@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/render/image_io.h"
+#include "common/render/dataset_json.h"
 #include "common/util/status_macros.h"
 
 namespace avatar::render {
@@ -16,10 +17,6 @@ namespace {
 using nlohmann::json;
 
 std::string SampleDir(int index) { return absl::StrFormat("samples/%06d", index); }
-
-std::string Join(absl::string_view prefix, absl::string_view rel) {
-  return absl::StrCat(prefix, "/", rel);
-}
 
 // u, v and the mask packed into one 16-bit RGB image.
 ImageF PackUv(const ImageF& uv, const ImageU8& mask) {
@@ -30,38 +27,6 @@ ImageF PackUv(const ImageF& uv, const ImageU8& mask) {
     packed.data[i * 3 + 2] = mask.data[i] ? 1.f : 0.f;
   }
   return packed;
-}
-
-json CameraJson(const Camera& c) {
-  json rot = json::array();
-  for (int r = 0; r < 3; ++r) {
-    for (int k = 0; k < 3; ++k) rot.push_back(c.cam_from_world.linear()(r, k));
-  }
-  const Eigen::Vector3d t = c.cam_from_world.translation();
-  return {{"width", c.width},   {"height", c.height}, {"fx", c.fx},
-          {"fy", c.fy},         {"cx", c.cx},         {"cy", c.cy},
-          {"near_m", c.near_m}, {"cam_from_head", {{"rotation", rot},
-                                                   {"translation", {t.x(), t.y(), t.z()}}}}};
-}
-
-Camera CameraFromJson(const json& j) {
-  Camera c;
-  c.width = j.at("width").get<int>();
-  c.height = j.at("height").get<int>();
-  c.fx = j.at("fx").get<double>();
-  c.fy = j.at("fy").get<double>();
-  c.cx = j.at("cx").get<double>();
-  c.cy = j.at("cy").get<double>();
-  c.near_m = j.at("near_m").get<double>();
-  const json& rot = j.at("cam_from_head").at("rotation");
-  const json& t = j.at("cam_from_head").at("translation");
-  Eigen::Matrix3d r;
-  for (int i = 0; i < 9; ++i) r(i / 3, i % 3) = rot.at(i).get<double>();
-  c.cam_from_world = Eigen::Isometry3d::Identity();
-  c.cam_from_world.linear() = r;
-  c.cam_from_world.translation() << t.at(0).get<double>(), t.at(1).get<double>(),
-      t.at(2).get<double>();
-  return c;
 }
 
 absl::StatusOr<std::string> EncodeOrAnnotate(absl::StatusOr<std::string> png,
@@ -96,11 +61,11 @@ absl::Status TurntableWriter::Add(const TurntableSample& s) {
   info.camera = s.camera;
   info.landmarks_head = s.landmarks_head;
   info.landmarks = s.landmarks;
-  const std::string dir = Join(dataset_.prefix, SampleDir(s.index));
-  info.color_key = Join(dir, "color.png");
-  info.segmentation_key = Join(dir, "segmentation.png");
-  info.labels_key = Join(dir, "labels.png");
-  info.uv_key = Join(dir, "uv.png");
+  const std::string dir = JoinKey(dataset_.prefix, SampleDir(s.index));
+  info.color_key = JoinKey(dir, "color.png");
+  info.segmentation_key = JoinKey(dir, "segmentation.png");
+  info.labels_key = JoinKey(dir, "labels.png");
+  info.uv_key = JoinKey(dir, "uv.png");
   ASSIGN_OR_RETURN(std::string color, EncodeOrAnnotate(EncodePng(s.color), "colour"));
   ASSIGN_OR_RETURN(std::string seg,
                    EncodeOrAnnotate(EncodePng(s.segmentation), "segmentation"));
@@ -132,24 +97,11 @@ absl::StatusOr<ObjectInfo> TurntableWriter::Finish() {
   json samples = json::array();
   const size_t rel_start = dataset_.prefix.size() + 1;
   for (const TurntableSampleInfo& s : dataset_.samples) {
-    json lms = json::array();
-    for (size_t k = 0; k < s.landmarks.size(); ++k) {
-      const ProjectedLandmark& l = s.landmarks[k];
-      json lm = {{"x", l.pixel.x()},
-                 {"y", l.pixel.y()},
-                 {"depth", l.depth},
-                 {"visible", l.visible},
-                 {"in_front", l.in_front}};
-      if (k < s.landmarks_head.size()) {
-        const Eigen::Vector3f& p = s.landmarks_head[k];
-        lm["head"] = {p.x(), p.y(), p.z()};
-      }
-      lms.push_back(std::move(lm));
-    }
+    json lms = LandmarksToJson(s.landmarks, s.landmarks_head);
     samples.push_back({{"index", s.index},
                        {"yaw_deg", s.view.yaw_deg},
                        {"pitch_deg", s.view.pitch_deg},
-                       {"camera", CameraJson(s.camera)},
+                       {"camera", CameraToJson(s.camera)},
                        {"files",
                         {{"color", s.color_key.substr(rel_start)},
                          {"segmentation", s.segmentation_key.substr(rel_start)},
@@ -171,7 +123,7 @@ absl::StatusOr<ObjectInfo> TurntableWriter::Finish() {
         {"labels_png", "8-bit grey region label, 255 = background"}}},
       {"regions", std::move(regions)},
       {"samples", std::move(samples)}};
-  const std::string key = Join(dataset_.prefix, "manifest.json");
+  const std::string key = JoinKey(dataset_.prefix, "manifest.json");
   auto put = store_->Put(key, manifest.dump(1));
   if (!put.ok()) return Annotate(put.status(), absl::StrCat("writing ", key));
   return put;
@@ -183,7 +135,7 @@ absl::StatusOr<ObjectInfo> WriteTurntableDataset(const TurntableScene& scene,
                                                  const CancelToken* cancel,
                                                  const ProgressFn& progress) {
   if (store == nullptr) return absl::InvalidArgumentError("WriteTurntableDataset: null store");
-  RETURN_IF_ERROR(Annotate(ValidateKey(Join(prefix, "manifest.json")), "turntable prefix"));
+  RETURN_IF_ERROR(Annotate(ValidateKey(JoinKey(prefix, "manifest.json")), "turntable prefix"));
   std::vector<TurntableRegion> regions;
   for (size_t r = 0; r < scene.region_colors.size(); ++r) {
     TurntableRegion reg;
@@ -201,7 +153,7 @@ absl::StatusOr<ObjectInfo> WriteTurntableDataset(const TurntableScene& scene,
 absl::StatusOr<TurntableDataset> ReadTurntableManifest(ObjectStore* store,
                                                        absl::string_view prefix) {
   if (store == nullptr) return absl::InvalidArgumentError("ReadTurntableManifest: null store");
-  const std::string key = Join(prefix, "manifest.json");
+  const std::string key = JoinKey(prefix, "manifest.json");
   auto bytes = store->Get(key);
   if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
   TurntableDataset ds;
@@ -229,23 +181,11 @@ absl::StatusOr<TurntableDataset> ReadTurntableManifest(ObjectStore* store,
       info.view.pitch_deg = s.at("pitch_deg").get<double>();
       info.camera = CameraFromJson(s.at("camera"));
       const json& files = s.at("files");
-      info.color_key = Join(prefix, files.at("color").get<std::string>());
-      info.segmentation_key = Join(prefix, files.at("segmentation").get<std::string>());
-      info.labels_key = Join(prefix, files.at("labels").get<std::string>());
-      info.uv_key = Join(prefix, files.at("uv").get<std::string>());
-      for (const json& l : s.at("landmarks")) {
-        ProjectedLandmark lm;
-        lm.pixel = {l.at("x").get<float>(), l.at("y").get<float>()};
-        lm.depth = l.at("depth").get<float>();
-        lm.visible = l.at("visible").get<bool>();
-        lm.in_front = l.at("in_front").get<bool>();
-        info.landmarks.push_back(lm);
-        if (l.contains("head")) {
-          const json& h = l.at("head");
-          info.landmarks_head.emplace_back(h.at(0).get<float>(), h.at(1).get<float>(),
-                                           h.at(2).get<float>());
-        }
-      }
+      info.color_key = JoinKey(prefix, files.at("color").get<std::string>());
+      info.segmentation_key = JoinKey(prefix, files.at("segmentation").get<std::string>());
+      info.labels_key = JoinKey(prefix, files.at("labels").get<std::string>());
+      info.uv_key = JoinKey(prefix, files.at("uv").get<std::string>());
+      LandmarksFromJson(s.at("landmarks"), &info.landmarks, &info.landmarks_head);
       ds.samples.push_back(std::move(info));
     }
     if (j.at("count").get<size_t>() != ds.samples.size()) {

@@ -1,8 +1,8 @@
 # Texture from views (METHOD.md §5 steps 5-6): photons, per-chart k-d tree gathering,
 # confidence merge, pull-push fill, and masked PSNR/SSIM.
 avatar_library(avatar_texture
-  SRCS photon_map.cc gather.cc charts.cc pull_push.cc image_metrics.cc
-  DEPS avatar_util avatar_head absl::status absl::statusor absl::strings Eigen3::Eigen
+  SRCS photon_map.cc gather.cc charts.cc pull_push.cc image_metrics.cc texture_image.cc
+  DEPS avatar_util avatar_head avatar_render absl::status absl::statusor absl::strings Eigen3::Eigen
        ${OpenCV_LIBS} Threads::Threads)
 # The gathering and fill loops gain from -O3.
 target_compile_options(avatar_texture PRIVATE -O3 -fno-math-errno)

@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/texture/image_metrics.h"
+#include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
 
 namespace avatar {
@@ -50,14 +51,10 @@ absl::Status RenderTextured(render::Renderer& renderer, const head::HeadMesh& me
   render::RenderOutputs out;
   RETURN_IF_ERROR(renderer.Render(rm, camera, &texture, nullptr, ro, {}, &out));
   const int w = camera.width, h = camera.height;
-  *bgr = cv::Mat(h, w, CV_8UC3);
+  *bgr = texture::Bgr8FromRgb(out.color);
   *face_mask = cv::Mat::zeros(h, w, CV_8U);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
-      const float* c = out.color.at(x, y);
-      bgr->at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(c[2] * 255.f + 0.5f),
-                                           cv::saturate_cast<uint8_t>(c[1] * 255.f + 0.5f),
-                                           cv::saturate_cast<uint8_t>(c[0] * 255.f + 0.5f));
       const int32_t t = *out.triangle_id.at(x, y);
       if (t >= 0 && *out.coverage.at(x, y) >= 0.999f && mesh.triangle_part[t] == head::Part::kFace) {
         face_mask->at<uint8_t>(y, x) = 255;

@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "common/gltf/gltf_export.h"
 #include "common/rig/rig.h"
+#include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
 #include "services/appearance/appearance_stages.h"
 #include "services/appearance/avatar_head.h"
@@ -56,14 +57,7 @@ absl::StatusOr<cv::Mat> TurntableStrip(const head::HeadMesh& head, const render:
     view.yaw_deg = views == 1 ? 0.0 : -80.0 + 160.0 * i / (views - 1);
     const render::Camera cam = render::TurntableCamera(scene, tt, view);
     RETURN_IF_ERROR(renderer.Render(scene.mesh, cam, &texture, nullptr, ro, {}, &out));
-    for (int y = 0; y < cell_px; ++y) {
-      for (int x = 0; x < cell_px; ++x) {
-        const float* c = out.color.at(x, y);
-        strip.at<cv::Vec3b>(y, i * cell_px + x) =
-            cv::Vec3b(cv::saturate_cast<uint8_t>(c[2] * 255.f), cv::saturate_cast<uint8_t>(c[1] * 255.f),
-                      cv::saturate_cast<uint8_t>(c[0] * 255.f));
-      }
-    }
+    texture::Bgr8FromRgb(out.color).copyTo(strip(cv::Rect(i * cell_px, 0, cell_px, cell_px)));
   }
   return strip;
 }
@@ -89,8 +83,8 @@ absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options
   result.AddArtifact("avatar.glb", glb_key, "model/gltf-binary");
   ctx.Report(0.2, absl::StrFormat("avatar.glb: %.1f MB", glb.size() / 1e6));
 
-  ASSIGN_OR_RETURN(render::Texture ours, ToRenderTexture(texture_bgr));
-  ASSIGN_OR_RETURN(render::Texture baseline, ToRenderTexture(baseline_bgr));
+  ASSIGN_OR_RETURN(render::Texture ours, texture::TextureFromBgr8(texture_bgr));
+  ASSIGN_OR_RETURN(render::Texture baseline, texture::TextureFromBgr8(baseline_bgr));
   ASSIGN_OR_RETURN(cv::Mat strip, TurntableStrip(head, ours, options.preview_px, options.preview_views));
   const std::string strip_key = out + "turntable.png";
   RETURN_IF_ERROR(PutPng(ctx.store, strip_key, strip));

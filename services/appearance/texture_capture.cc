@@ -140,26 +140,6 @@ absl::StatusOr<ViewGeometry> RenderViewGeometry(render::Renderer& renderer,
   return g;
 }
 
-absl::StatusOr<render::Texture> ToRenderTexture(const cv::Mat& bgr8) {
-  if (bgr8.empty() || bgr8.type() != CV_8UC3) {
-    return absl::InvalidArgumentError("texture must be 8-bit BGR");
-  }
-  render::Texture t;
-  t.width = bgr8.cols;
-  t.height = bgr8.rows;
-  t.rgb.resize(static_cast<size_t>(t.width) * t.height * 3);
-  for (int y = 0; y < t.height; ++y) {
-    for (int x = 0; x < t.width; ++x) {
-      const cv::Vec3b p = bgr8.at<cv::Vec3b>(y, x);
-      float* o = &t.rgb[(static_cast<size_t>(y) * t.width + x) * 3];
-      o[0] = p[2] / 255.f;
-      o[1] = p[1] / 255.f;
-      o[2] = p[0] / 255.f;
-    }
-  }
-  return t;
-}
-
 absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
                                                const deepfake::DeepfakeModel& model,
                                                const std::vector<RenderView>& renders,

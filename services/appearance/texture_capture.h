@@ -101,9 +101,6 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
                                                const CancelToken* cancel = nullptr,
                                                const ProgressFn& progress = {});
 
-// Converts an 8-bit BGR texture to the renderer's linear-float RGB texture (values as is).
-absl::StatusOr<render::Texture> ToRenderTexture(const cv::Mat& bgr8);
-
 }  // namespace avatar
 
 #endif  // AVATAR_SERVICES_APPEARANCE_TEXTURE_CAPTURE_H_

@@ -16,6 +16,7 @@
 #include "common/render/turntable.h"
 #include "common/texture/charts.h"
 #include "common/texture/image_metrics.h"
+#include "common/texture/texture_image.h"
 #include "common/texture/texture_testing.h"
 #include "services/appearance/evaluation.h"
 #include "services/appearance/texture_capture.h"
@@ -29,19 +30,6 @@ constexpr double kMinLitPsnrDb = 18.0;
 constexpr double kMinFaceCoverage = 0.6;  // of the face chart seen by the head pass
 constexpr double kMaxFitRmsIod = 0.03;
 constexpr double kLandmarkNoisePx = 0.5;
-
-cv::Mat RenderToBgr(const render::RenderOutputs& out) {
-  cv::Mat bgr(out.color.height, out.color.width, CV_8UC3);
-  for (int y = 0; y < bgr.rows; ++y) {
-    for (int x = 0; x < bgr.cols; ++x) {
-      const float* c = out.color.at(x, y);
-      bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(c[2] * 255.f + 0.5f),
-                                          cv::saturate_cast<uint8_t>(c[1] * 255.f + 0.5f),
-                                          cv::saturate_cast<uint8_t>(c[0] * 255.f + 0.5f));
-    }
-  }
-  return bgr;
-}
 
 class TextureCaptureTest : public ::testing::Test {
  protected:
@@ -118,7 +106,7 @@ class TextureCaptureTest : public ::testing::Test {
         EXPECT_TRUE(markers.ok());
         RealView v;
         v.id = "synthetic/" + std::to_string(k++);
-        v.image = RenderToBgr(out);
+        v.image = texture::Bgr8FromRgb(out.color);
         for (int i = 0; i < 68; ++i) {
           v.landmarks[i] = cam.ProjectCam(cam_from_head * (*markers)[i]) +
                            Eigen::Vector2d(noise(rng), noise(rng));
@@ -144,9 +132,7 @@ class TextureCaptureTest : public ::testing::Test {
       RenderView v;
       v.index = s.index;
       v.camera = s.camera;
-      render::RenderOutputs ro;
-      ro.color = s.color;
-      v.color = RenderToBgr(ro);
+      v.color = texture::Bgr8FromRgb(s.color);
       for (int i = 0; i < 68; ++i) v.landmarks[i] = s.landmarks[i].pixel.cast<double>();
       out.push_back(std::move(v));
     }

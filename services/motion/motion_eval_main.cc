@@ -21,6 +21,7 @@
 #include "common/motion/random_rig_set.h"
 #include "common/render/renderer.h"
 #include "common/rig/arkit.h"
+#include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
 
@@ -35,17 +36,7 @@ namespace {
 absl::Status Run() {
   cv::Mat tex = cv::imread(absl::GetFlag(FLAGS_texture), cv::IMREAD_COLOR);
   if (tex.empty()) return absl::InvalidArgumentError("--texture: cannot read a PNG");
-  render::Texture texture;
-  texture.width = tex.cols;
-  texture.height = tex.rows;
-  texture.rgb.resize(static_cast<size_t>(tex.cols) * tex.rows * 3);
-  for (int y = 0; y < tex.rows; ++y) {
-    for (int x = 0; x < tex.cols; ++x) {
-      const cv::Vec3b p = tex.at<cv::Vec3b>(y, x);
-      float* o = &texture.rgb[(static_cast<size_t>(y) * tex.cols + x) * 3];
-      o[0] = p[2] / 255.f, o[1] = p[1] / 255.f, o[2] = p[0] / 255.f;
-    }
-  }
+  ASSIGN_OR_RETURN(render::Texture texture, texture::TextureFromBgr8(tex));
   ASSIGN_OR_RETURN(head::HeadMesh mesh, head::LoadTemplateHead());
   ASSIGN_OR_RETURN(rig::Rig rig, rig::BuildArkitRig(mesh));
   ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(mesh, rig));
@@ -83,14 +74,7 @@ absl::Status Run() {
     rm.positions = posed;
     render::RenderOutputs out;
     RETURN_IF_ERROR(renderer.Render(rm, cam, &texture, nullptr, ro, {}, &out));
-    cv::Mat frame(480, 640, CV_8UC3);
-    for (int y = 0; y < 480; ++y) {
-      for (int x = 0; x < 640; ++x) {
-        const float* c = out.color.at(x, y);
-        frame.at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(c[2] * 255), cv::saturate_cast<uint8_t>(c[1] * 255),
-                                              cv::saturate_cast<uint8_t>(c[0] * 255));
-      }
-    }
+    const cv::Mat frame = texture::Bgr8FromRgb(out.color);
     face::FaceAnalyzer analyzer(model, tmpl);  // no track: every frame detected afresh
     ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(frame, 0));
     if (!fa.has_landmarks) continue;
