@@ -1,0 +1,95 @@
+// The inverse-rendering objective of METHOD.md §8: L(p, w) = mean over pixels of
+// m(x) |F_seg(p, w)(x) - target(x)|^2, with F_seg the soft render of the posed rig
+// P_rigid(p) S(w) in the flat region colours (T_seg), and its exact gradients with respect to
+// the 6 pose parameters and the 52 ARKit weights (analytic, jaw skinning included).
+#ifndef AVATAR_COMMON_DIFFRENDER_SEG_OBJECTIVE_H_
+#define AVATAR_COMMON_DIFFRENDER_SEG_OBJECTIVE_H_
+
+#include <memory>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <Eigen/SparseCore>
+#include <opencv2/core.hpp>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/diffrender/soft_raster.h"
+#include "common/head/head_mesh.h"
+#include "common/render/camera.h"
+#include "common/render/image.h"
+#include "common/rig/rig.h"
+
+namespace avatar::diffrender {
+
+// Rigid head pose p: [pitch, yaw, roll] in radians, composed as in rig::HeadPoseFromEuler
+// (R = Ry(yaw) Rx(pitch) Rz(roll)), then world_from_head's translation [tx, ty, tz] in metres.
+using PoseParams = Eigen::Matrix<double, 6, 1>;
+PoseParams PoseFromDegrees(double pitch_deg, double yaw_deg, double roll_deg,
+                           const Eigen::Vector3d& translation_m = Eigen::Vector3d::Zero());
+Eigen::Isometry3d WorldFromHead(const PoseParams& pose);
+
+// Flat T_seg colours per triangle: head::RegionColor(triangle_region) / 255.
+Eigen::Matrix3Xf SegTriangleColors(const head::HeadMesh& mesh);
+
+// A decoder's output as a target: CV_8UC3 BGR (divided by 255) or CV_32FC3 BGR (as is) to an
+// RGB float image. INVALID_ARGUMENT for an empty image, another type, or non-finite floats.
+absl::StatusOr<render::ImageF> ImageFromBgr(const cv::Mat& bgr);
+
+struct SegEvaluation {
+  double loss = 0;
+  PoseParams grad_pose = PoseParams::Zero();  // dL/dp, units of PoseParams
+  Eigen::VectorXd grad_weights;               // dL/dw, kNumArkitShapes entries
+  render::ImageF image;                       // F_seg(p, w)
+};
+
+class SegObjective {
+ public:
+  // rig and mesh (triangles and regions) must outlive the objective. The camera's
+  // cam_from_world places the world frame, in which P_rigid(p) puts the head.
+  static absl::StatusOr<std::unique_ptr<SegObjective>> Create(
+      const rig::Rig& rig, const head::HeadMesh& mesh, const render::Camera& camera,
+      const SoftRasterOptions& options = {});
+
+  // target: camera-sized, 3 channels (RGB in [0, 1] like SegTriangleColors). mask (may be
+  // null: all ones): 1 channel, non-negative weights, not all zero.
+  absl::Status SetTarget(const render::ImageF& target, const render::ImageF* mask = nullptr);
+
+  // Loss (and, when with_gradient, its gradients) at pose p and weights w (clamped to
+  // [0, 1] as the rig does; the gradient is that of the clamped rig at the clamped point).
+  absl::Status Evaluate(const PoseParams& pose, const Eigen::VectorXf& weights,
+                        bool with_gradient, SegEvaluation* out);
+
+  // S(w) in the head frame, double precision (same formula as rig::EvaluateRig).
+  absl::Status EvaluateShape(const Eigen::VectorXf& weights, Eigen::Matrix3Xd* shape_head);
+
+  // dL/dw given dL/dS (g_shape: 3 x V, head frame) at weights w: the delta columns plus
+  // the jaw rotation (Euler-angle chain rule) and translation terms, analytic.
+  absl::Status WeightGradient(const Eigen::VectorXf& weights, const Eigen::Matrix3Xd& g_shape,
+                              Eigen::VectorXd* grad_weights);
+
+  const render::Camera& camera() const { return camera_; }
+  const SoftRasterOptions& options() const { return options_; }
+  void set_options(const SoftRasterOptions& options) { options_ = options; }
+
+ private:
+  SegObjective() = default;
+  const rig::Rig* rig_ = nullptr;
+  const head::HeadMesh* mesh_ = nullptr;
+  render::Camera camera_;
+  SoftRasterOptions options_;
+  Eigen::Matrix3Xf colors_;
+  Eigen::SparseMatrix<double> deltas_;
+  Eigen::VectorXd neutral_;
+  render::ImageF target_, mask_;
+  double mask_sum_ = 0;
+  SoftRasterizer raster_;
+  // Scratch.
+  Eigen::VectorXd pre_skin_;
+  Eigen::Matrix3Xd shape_, cam_points_, d_cam_;
+  render::ImageF d_image_;
+};
+
+}  // namespace avatar::diffrender
+
+#endif  // AVATAR_COMMON_DIFFRENDER_SEG_OBJECTIVE_H_

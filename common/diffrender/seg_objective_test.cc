@@ -1,0 +1,180 @@
+// Segmentation objective: pose and weight gradients against central finite differences, the
+// double-precision rig against rig::EvaluateRig, and bad targets.
+#include "common/diffrender/seg_objective.h"
+
+#include <cmath>
+#include <random>
+
+#include <opencv2/core.hpp>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "common/diffrender/test_scene.h"
+
+namespace avatar::diffrender {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr double kGradRelTol = 0.03;  // |analytic - fd| <= tol * max(|analytic|, |fd|)
+constexpr double kMaxRigDiffM = 1e-6;
+
+class SegObjectiveTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto scene = testing::GetScene();
+    ASSERT_TRUE(scene.ok()) << scene.status();
+    scene_ = *scene;
+    camera_ = testing::FaceCamera(64);
+    SoftRasterOptions opt;
+    opt.sigma_px = 0.7;
+    auto obj = SegObjective::Create(scene_->rig, scene_->mesh, camera_, opt);
+    ASSERT_TRUE(obj.ok()) << obj.status();
+    obj_ = *std::move(obj);
+    // Target: the hard renderer at another pose and expression, so residuals are non-zero.
+    Eigen::VectorXf wt = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+    wt[rig::kJawOpen] = 0.5f;
+    wt[rig::kMouthSmileLeft] = 0.6f;
+    wt[rig::kEyeBlinkLeft] = 0.8f;
+    auto target = testing::HardSegRender(*scene_, camera_, PoseFromDegrees(-3, 12, 2), wt, 2);
+    ASSERT_TRUE(target.ok()) << target.status();
+    ASSERT_TRUE(obj_->SetTarget(*target).ok());
+  }
+  const testing::Scene* scene_ = nullptr;
+  render::Camera camera_;
+  std::unique_ptr<SegObjective> obj_;
+};
+
+TEST_F(SegObjectiveTest, PoseAndWeightGradientsMatchFiniteDifferences) {
+  const PoseParams pose = PoseFromDegrees(-1, 8, 0.5, Eigen::Vector3d(0.001, -0.002, 0.003));
+  Eigen::VectorXf w = Eigen::VectorXf::Constant(rig::kNumArkitShapes, 0.f);
+  w[rig::kJawOpen] = 0.3f;
+  w[rig::kJawLeft] = 0.2f;
+  w[rig::kMouthSmileLeft] = 0.3f;
+  w[rig::kEyeBlinkLeft] = 0.4f;
+  w[rig::kMouthClose] = 0.1f;
+  w[rig::kMouthFunnel] = 0.2f;  // all checked weights inside (0, 1): no clamp in the stencil
+  SegEvaluation ev;
+  ASSERT_TRUE(obj_->Evaluate(pose, w, true, &ev).ok());
+  EXPECT_GT(ev.loss, 0);
+  for (int i = 0; i < 6; ++i) {
+    // Small steps: the soft render has rare kinks (a back face turning front), so the
+    // loss is only piecewise smooth in the pose.
+    const double h = i < 3 ? 1e-6 : 1e-7;  // radians / metres
+    PoseParams p = pose;
+    SegEvaluation e;
+    p[i] += h;
+    ASSERT_TRUE(obj_->Evaluate(p, w, false, &e).ok());
+    const double lp = e.loss;
+    p[i] -= 2 * h;
+    ASSERT_TRUE(obj_->Evaluate(p, w, false, &e).ok());
+    const double fd = (lp - e.loss) / (2 * h);
+    EXPECT_LE(std::abs(ev.grad_pose[i] - fd),
+              kGradRelTol * std::max(std::abs(fd), std::abs(ev.grad_pose[i])))
+        << "pose " << i << " analytic " << ev.grad_pose[i] << " fd " << fd;
+    EXPECT_NE(fd, 0.0);
+  }
+  for (int k : {rig::kJawOpen, rig::kJawLeft, rig::kMouthClose, rig::kMouthSmileLeft,
+                rig::kMouthFunnel, rig::kEyeBlinkLeft}) {
+    constexpr float kStep = 2e-5f;  // small: see the pose steps above
+    Eigen::VectorXf wp = w, wm = w;
+    wp[k] += kStep;
+    wm[k] -= kStep;
+    SegEvaluation e;
+    ASSERT_TRUE(obj_->Evaluate(pose, wp, false, &e).ok());
+    const double lp = e.loss;
+    ASSERT_TRUE(obj_->Evaluate(pose, wm, false, &e).ok());
+    const double fd = (lp - e.loss) / (static_cast<double>(wp[k]) - wm[k]);
+    EXPECT_LE(std::abs(ev.grad_weights[k] - fd),
+              kGradRelTol * std::max(std::abs(fd), std::abs(ev.grad_weights[k])))
+        << rig::ArkitShapeNames()[k] << " analytic " << ev.grad_weights[k] << " fd " << fd;
+    EXPECT_NE(fd, 0.0) << rig::ArkitShapeNames()[k];
+  }
+}
+
+// The rig part of the chain rule alone (no rendering kinks): L = <G, S(w)> for a fixed
+// random G, every one of the 52 weights, jaw rotation and translation terms included.
+TEST_F(SegObjectiveTest, WeightGradientMatchesShapeFiniteDifferences) {
+  constexpr double kRigGradRelTol = 1e-3;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> normal;
+  Eigen::Matrix3Xd g(3, scene_->rig.num_vertices());
+  for (int i = 0; i < g.size(); ++i) g.data()[i] = normal(rng);
+  Eigen::VectorXf w = Eigen::VectorXf::Constant(rig::kNumArkitShapes, 0.3f);
+  w[rig::kJawOpen] = 0.6f;
+  Eigen::VectorXd grad;
+  ASSERT_TRUE(obj_->WeightGradient(w, g, &grad).ok());
+  Eigen::Matrix3Xd sp, sm;
+  for (int k = 0; k < rig::kNumArkitShapes; ++k) {
+    Eigen::VectorXf wp = w, wm = w;
+    wp[k] += 1e-3f;
+    wm[k] -= 1e-3f;
+    ASSERT_TRUE(obj_->EvaluateShape(wp, &sp).ok());
+    ASSERT_TRUE(obj_->EvaluateShape(wm, &sm).ok());
+    const double fd = g.cwiseProduct(sp - sm).sum() / (static_cast<double>(wp[k]) - wm[k]);
+    EXPECT_LE(std::abs(grad[k] - fd), kRigGradRelTol * std::max(std::abs(fd), 1e-3))
+        << rig::ArkitShapeNames()[k] << " analytic " << grad[k] << " fd " << fd;
+  }
+}
+
+TEST_F(SegObjectiveTest, DoubleRigMatchesRig) {
+  Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  w[rig::kJawOpen] = 0.7f;
+  w[rig::kJawRight] = 0.4f;
+  w[rig::kJawForward] = 0.5f;
+  w[rig::kMouthPucker] = 0.6f;
+  Eigen::Matrix3Xf ref;
+  ASSERT_TRUE(rig::EvaluateRig(scene_->rig, w, &ref).ok());
+  Eigen::Matrix3Xd shape;
+  ASSERT_TRUE(obj_->EvaluateShape(w, &shape).ok());
+  EXPECT_LT((shape - ref.cast<double>()).cwiseAbs().maxCoeff(), kMaxRigDiffM);
+}
+
+TEST_F(SegObjectiveTest, BadInput) {
+  render::ImageF empty;
+  absl::Status s = obj_->SetTarget(empty);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("empty"));
+
+  render::ImageF small(32, 64, 3);
+  s = obj_->SetTarget(small);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("must be 64x64x3"));
+
+  render::ImageF nan(64, 64, 3);
+  nan.data[100] = std::nanf("");
+  s = obj_->SetTarget(nan);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("non-finite"));
+
+  render::ImageF ok(64, 64, 3), zero_mask(64, 64, 1, 0.f);
+  s = obj_->SetTarget(ok, &zero_mask);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("all zero"));
+
+  SegEvaluation ev;
+  Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  w[3] = std::numeric_limits<float>::infinity();
+  s = obj_->Evaluate(PoseParams::Zero(), w, true, &ev);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("NaN or infinity"));
+  s = obj_->Evaluate(PoseParams::Zero(), Eigen::VectorXf::Zero(5), true, &ev);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("52 rows"));
+
+  auto bad_type = ImageFromBgr(cv::Mat(8, 8, CV_8UC1, cv::Scalar(0)));
+  EXPECT_EQ(bad_type.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad_type.status().message(), HasSubstr("CV_8UC3"));
+  cv::Mat f(4, 4, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+  f.at<cv::Vec3f>(2, 1)[0] = std::nanf("");
+  auto bad_float = ImageFromBgr(f);
+  EXPECT_EQ(bad_float.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad_float.status().message(), HasSubstr("non-finite value at pixel (1, 2)"));
+  auto bgr = ImageFromBgr(cv::Mat(2, 2, CV_8UC3, cv::Scalar(255, 0, 51)));
+  ASSERT_TRUE(bgr.ok());
+  EXPECT_FLOAT_EQ(bgr->at(1, 1)[0], 0.2f);  // R from the third BGR channel
+  EXPECT_FLOAT_EQ(bgr->at(1, 1)[2], 1.0f);
+}
+
+}  // namespace
+}  // namespace avatar::diffrender
