@@ -203,24 +203,9 @@ absl::StatusOr<SegSample> ReadSegSetSample(ObjectStore* store, const SegSampleIn
   s.camera = info.camera;
   s.landmarks_head = info.landmarks_head;
   s.landmarks = info.landmarks;
-  auto load = [&](const std::string& key) -> absl::StatusOr<std::string> {
-    auto bytes = store->Get(key);
-    if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
-    return bytes;
-  };
-  auto check_size = [&](int w, int h, const std::string& key) -> absl::Status {
-    if (w != info.camera.width || h != info.camera.height) {
-      return absl::DataLossError(absl::StrFormat("%s is %dx%d, the camera is %dx%d", key, w, h,
-                                                 info.camera.width, info.camera.height));
-    }
-    return absl::OkStatus();
-  };
-  ASSIGN_OR_RETURN(std::string seg_png, load(info.segmentation_key));
-  ASSIGN_OR_RETURN(s.segmentation, render::DecodePng(seg_png));
-  RETURN_IF_ERROR(check_size(s.segmentation.width, s.segmentation.height, info.segmentation_key));
-  ASSIGN_OR_RETURN(std::string labels_png, load(info.labels_key));
-  ASSIGN_OR_RETURN(s.labels, render::DecodePngU8(labels_png));
-  RETURN_IF_ERROR(check_size(s.labels.width, s.labels.height, info.labels_key));
+  ASSIGN_OR_RETURN(s.segmentation,
+                   render::ReadSampleImage(store, info.segmentation_key, info.camera));
+  ASSIGN_OR_RETURN(s.labels, render::ReadSampleLabels(store, info.labels_key, info.camera));
   return s;
 }
 

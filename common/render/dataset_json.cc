@@ -1,6 +1,9 @@
 #include "common/render/dataset_json.h"
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/render/image_io.h"
+#include "common/util/status_macros.h"
 
 namespace avatar::render {
 
@@ -76,6 +79,41 @@ void LandmarksFromJson(const json& j, std::vector<ProjectedLandmark>* landmarks,
                                    h.at(2).get<float>());
     }
   }
+}
+
+namespace {
+
+absl::StatusOr<std::string> ReadObject(ObjectStore* store, const std::string& key) {
+  auto bytes = store->Get(key);
+  if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
+  return bytes;
+}
+
+template <typename T>
+absl::Status CheckSize(const Image<T>& image, const std::string& key, const Camera& camera) {
+  if (image.width != camera.width || image.height != camera.height) {
+    return absl::DataLossError(absl::StrFormat("%s is %dx%d, the camera is %dx%d", key, image.width,
+                                               image.height, camera.width, camera.height));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<ImageF> ReadSampleImage(ObjectStore* store, const std::string& key,
+                                       const Camera& camera) {
+  ASSIGN_OR_RETURN(std::string png, ReadObject(store, key));
+  ASSIGN_OR_RETURN(ImageF image, DecodePng(png));
+  RETURN_IF_ERROR(CheckSize(image, key, camera));
+  return image;
+}
+
+absl::StatusOr<ImageU8> ReadSampleLabels(ObjectStore* store, const std::string& key,
+                                         const Camera& camera) {
+  ASSIGN_OR_RETURN(std::string png, ReadObject(store, key));
+  ASSIGN_OR_RETURN(ImageU8 image, DecodePngU8(png));
+  RETURN_IF_ERROR(CheckSize(image, key, camera));
+  return image;
 }
 
 }  // namespace avatar::render

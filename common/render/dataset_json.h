@@ -1,6 +1,6 @@
-// JSON pieces shared by the synthetic datasets' manifests (render/turntable_dataset.h,
-// motion/segset_dataset.h): cameras, projected landmarks with their head-frame points, and
-// the object keys of a sample relative to the dataset prefix.
+// Pieces shared by the synthetic datasets (render/turntable_dataset.h,
+// motion/segset_dataset.h): manifest JSON for cameras and projected landmarks with their
+// head-frame points, sample keys under the dataset prefix, and reading a sample's images.
 #ifndef AVATAR_COMMON_RENDER_DATASET_JSON_H_
 #define AVATAR_COMMON_RENDER_DATASET_JSON_H_
 
@@ -10,8 +10,11 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "common/objstore/object_store.h"
 #include "common/render/camera.h"
+#include "common/render/image.h"
 #include "common/render/renderer.h"
 
 namespace avatar::render {
@@ -32,6 +35,13 @@ nlohmann::json LandmarksToJson(const std::vector<ProjectedLandmark>& landmarks,
 // Appends what LandmarksToJson wrote; throws like CameraFromJson.
 void LandmarksFromJson(const nlohmann::json& j, std::vector<ProjectedLandmark>* landmarks,
                        std::vector<Eigen::Vector3f>* landmarks_head);
+
+// A sample's PNG read from the store and decoded (float channels in [0, 1] / 8-bit grey),
+// DATA_LOSS unless its size is the camera's; errors name the key.
+absl::StatusOr<ImageF> ReadSampleImage(ObjectStore* store, const std::string& key,
+                                       const Camera& camera);
+absl::StatusOr<ImageU8> ReadSampleLabels(ObjectStore* store, const std::string& key,
+                                         const Camera& camera);
 
 }  // namespace avatar::render
 

@@ -18,19 +18,12 @@ namespace avatar {
 namespace {
 
 gltf::RgbImage ToRgbImage(const cv::Mat& bgr8) {
+  cv::Mat rgb;
+  cv::cvtColor(bgr8, rgb, cv::COLOR_BGR2RGB);
   gltf::RgbImage img;
-  img.width = bgr8.cols;
-  img.height = bgr8.rows;
-  img.rgb.resize(static_cast<size_t>(img.width) * img.height * 3);
-  for (int y = 0; y < img.height; ++y) {
-    for (int x = 0; x < img.width; ++x) {
-      const cv::Vec3b p = bgr8.at<cv::Vec3b>(y, x);
-      uint8_t* o = &img.rgb[(static_cast<size_t>(y) * img.width + x) * 3];
-      o[0] = p[2];
-      o[1] = p[1];
-      o[2] = p[0];
-    }
-  }
+  img.width = rgb.cols;
+  img.height = rgb.rows;
+  img.rgb.assign(rgb.data, rgb.data + rgb.total() * 3);  // continuous: cvtColor allocated it
   return img;
 }
 

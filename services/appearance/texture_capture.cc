@@ -25,16 +25,22 @@ render::RenderMesh ToRenderMesh(const head::HeadMesh& mesh) {
   return rm;
 }
 
+// A view of nothing: no pixel sees the head.
+ViewGeometry EmptyGeometry(int width, int height) {
+  ViewGeometry g;
+  g.uv = cv::Mat(height, width, CV_32FC2, cv::Scalar(0, 0));
+  g.valid = cv::Mat::zeros(height, width, CV_8U);
+  g.chart = cv::Mat(height, width, CV_8U, cv::Scalar(texture::kNoChart));
+  g.weight = cv::Mat::zeros(height, width, CV_32F);
+  g.part = cv::Mat(height, width, CV_8U, cv::Scalar(255));
+  return g;
+}
+
 // Nearest-pixel resampling of a view's geometry into crop coordinates
 // (x_image = image_from_crop * [x_crop, y_crop, 1]).
 ViewGeometry WarpToCrop(const ViewGeometry& g, const face::Similarity2d& image_from_crop,
                         int crop_px) {
-  ViewGeometry out;
-  out.uv = cv::Mat(crop_px, crop_px, CV_32FC2, cv::Scalar(0, 0));
-  out.valid = cv::Mat::zeros(crop_px, crop_px, CV_8U);
-  out.chart = cv::Mat(crop_px, crop_px, CV_8U, cv::Scalar(texture::kNoChart));
-  out.weight = cv::Mat::zeros(crop_px, crop_px, CV_32F);
-  out.part = cv::Mat(crop_px, crop_px, CV_8U, cv::Scalar(255));
+  ViewGeometry out = EmptyGeometry(crop_px, crop_px);
   for (int y = 0; y < crop_px; ++y) {
     for (int x = 0; x < crop_px; ++x) {
       const Eigen::Vector2d p = image_from_crop * Eigen::Vector3d(x, y, 1);
@@ -114,12 +120,7 @@ absl::StatusOr<ViewGeometry> RenderViewGeometry(render::Renderer& renderer,
   render::RenderOutputs out;
   RETURN_IF_ERROR(renderer.Render(ToRenderMesh(mesh), camera, nullptr, nullptr, ro, {}, &out));
   const int w = camera.width, h = camera.height;
-  ViewGeometry g;
-  g.uv = cv::Mat(h, w, CV_32FC2, cv::Scalar(0, 0));
-  g.valid = cv::Mat::zeros(h, w, CV_8U);
-  g.chart = cv::Mat(h, w, CV_8U, cv::Scalar(texture::kNoChart));
-  g.weight = cv::Mat::zeros(h, w, CV_32F);
-  g.part = cv::Mat(h, w, CV_8U, cv::Scalar(255));
+  ViewGeometry g = EmptyGeometry(w, h);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
       const int32_t t = *out.triangle_id.at(x, y);
