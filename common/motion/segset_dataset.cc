@@ -150,17 +150,10 @@ absl::StatusOr<ObjectInfo> WriteRandomRigSet(const head::HeadMesh& head, const r
 absl::StatusOr<SegSetDataset> ReadSegSetManifest(ObjectStore* store, absl::string_view prefix) {
   if (store == nullptr) return absl::InvalidArgumentError("ReadSegSetManifest: null store");
   const std::string key = render::JoinKey(prefix, "manifest.json");
-  auto bytes = store->Get(key);
-  if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
+  ASSIGN_OR_RETURN(const json j, render::ReadManifestJson(store, prefix, kSegSetFormat, "segset"));
   SegSetDataset ds;
   ds.prefix = std::string(prefix);
   try {
-    const json j = json::parse(*bytes);
-    if (j.at("format").get<std::string>() != kSegSetFormat) {
-      return absl::DataLossError(absl::StrCat(key, " has format ",
-                                              j.at("format").get<std::string>(), ", expected ",
-                                              kSegSetFormat));
-    }
     ds.width = j.at("width").get<int>();
     ds.height = j.at("height").get<int>();
     for (const json& s : j.at("samples")) {

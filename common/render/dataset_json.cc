@@ -100,6 +100,23 @@ absl::Status CheckSize(const Image<T>& image, const std::string& key, const Came
 
 }  // namespace
 
+absl::StatusOr<nlohmann::json> ReadManifestJson(ObjectStore* store, absl::string_view prefix,
+                                                absl::string_view format, absl::string_view what) {
+  const std::string key = JoinKey(prefix, "manifest.json");
+  ASSIGN_OR_RETURN(std::string bytes, ReadObject(store, key));
+  json j = json::parse(bytes, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) {
+    return absl::DataLossError(absl::StrCat(key, " is not a valid ", what, " manifest: not JSON"));
+  }
+  const auto it = j.find("format");
+  const std::string got = it != j.end() && it->is_string() ? it->get<std::string>() : "";
+  if (got != format) {
+    return absl::DataLossError(absl::StrCat(key, " is not a valid ", what, " manifest: format '",
+                                            got, "', expected ", format));
+  }
+  return j;
+}
+
 absl::StatusOr<ImageF> ReadSampleImage(ObjectStore* store, const std::string& key,
                                        const Camera& camera) {
   ASSIGN_OR_RETURN(std::string png, ReadObject(store, key));

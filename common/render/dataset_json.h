@@ -36,6 +36,13 @@ nlohmann::json LandmarksToJson(const std::vector<ProjectedLandmark>& landmarks,
 void LandmarksFromJson(const nlohmann::json& j, std::vector<ProjectedLandmark>* landmarks,
                        std::vector<Eigen::Vector3f>* landmarks_head);
 
+// <prefix>/manifest.json parsed, with its "format" checked: NOT_FOUND when absent (an
+// incomplete dataset), DATA_LOSS when it is not JSON or has another format.
+// `what` names the dataset kind in errors ("turntable": "... is not a valid turntable
+// manifest").
+absl::StatusOr<nlohmann::json> ReadManifestJson(ObjectStore* store, absl::string_view prefix,
+                                                absl::string_view format, absl::string_view what);
+
 // A sample's PNG read from the store and decoded (float channels in [0, 1] / 8-bit grey),
 // DATA_LOSS unless its size is the camera's; errors name the key.
 absl::StatusOr<ImageF> ReadSampleImage(ObjectStore* store, const std::string& key,

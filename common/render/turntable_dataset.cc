@@ -154,17 +154,10 @@ absl::StatusOr<TurntableDataset> ReadTurntableManifest(ObjectStore* store,
                                                        absl::string_view prefix) {
   if (store == nullptr) return absl::InvalidArgumentError("ReadTurntableManifest: null store");
   const std::string key = JoinKey(prefix, "manifest.json");
-  auto bytes = store->Get(key);
-  if (!bytes.ok()) return Annotate(bytes.status(), absl::StrCat("reading ", key));
+  ASSIGN_OR_RETURN(const json j, ReadManifestJson(store, prefix, kTurntableFormat, "turntable"));
   TurntableDataset ds;
   ds.prefix = std::string(prefix);
   try {
-    const json j = json::parse(*bytes);
-    if (j.at("format").get<std::string>() != kTurntableFormat) {
-      return absl::DataLossError(absl::StrCat(key, " has format ",
-                                              j.at("format").get<std::string>(), ", expected ",
-                                              kTurntableFormat));
-    }
     ds.width = j.at("width").get<int>();
     ds.height = j.at("height").get<int>();
     for (const json& r : j.at("regions")) {
