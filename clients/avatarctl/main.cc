@@ -99,12 +99,14 @@ std::vector<CommandDef> Commands() {
   commands.push_back(
       {"track",
        "track VIDEO [--avatar ID] [-o performance.glb] [--solver S] [--extract_fps F] "
-       "[--synthetic_samples N] [--detach] [--idempotency_key K]",
+       "[--synthetic_samples N] [--train_steps N] [--detach] [--idempotency_key K]",
        "Motion capture of one video (a file, uploaded first, or an uploaded video id) on\n"
        "an avatar (default: the template head). Waits and downloads performance.glb to -o;\n"
        "--detach prints the job id as the last line and exits. --solver: regressor\n"
-       "(default), inverse-rendering or landmarks.",
-       {{"avatar", "o", "solver", "extract_fps", "synthetic_samples", "idempotency_key"},
+       "(default; not in this build), inverse-rendering (segmentation deepfake +\n"
+       "differentiable rendering; --synthetic_samples, --train_steps size it) or landmarks.",
+       {{"avatar", "o", "solver", "extract_fps", "synthetic_samples", "train_steps",
+         "idempotency_key"},
         {"detach"}},
        [](const cli::ParsedArgs& a) -> absl::StatusOr<Action> {
          RETURN_IF_ERROR(Expect(a, "track", 1, 1, "track VIDEO [flags]"));
@@ -119,6 +121,8 @@ std::vector<CommandDef> Commands() {
          ASSIGN_OR_RETURN(int64_t samples, a.GetInt("synthetic_samples", 0));
          o.motion.set_extract_fps(fps);
          o.motion.set_synthetic_samples(static_cast<int32_t>(samples));
+         ASSIGN_OR_RETURN(int64_t steps, a.GetInt("train_steps", 0));
+         o.motion.set_train_steps(static_cast<int32_t>(steps));
          RETURN_IF_ERROR(o.Validate());
          return Action([o](AvatarClient& c, const Terminal& t) { return RunTrack(c, o, t); });
        }});

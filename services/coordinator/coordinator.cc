@@ -315,6 +315,7 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
   if (request.options().synthetic_samples() < 0) {
     return absl::InvalidArgumentError("synthetic_samples must be >= 0");
   }
+  if (request.options().train_steps() < 0) return absl::InvalidArgumentError("train_steps must be >= 0");
   v1::JobRecordData data;
   v1::Job* job = data.mutable_job();
   job->set_kind(v1::TRACK_MOTION);

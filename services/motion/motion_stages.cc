@@ -11,9 +11,13 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/deepfake/model.h"
+#include "common/face/aligned_crop.h"
+#include "common/face/head_face_template.h"
 #include "common/fit/rigid_fit.h"
 #include "common/media/frame_manifest.h"
 #include "common/motion/performance.h"
+#include "common/motion/segset_dataset.h"
 #include "common/render/renderer.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
@@ -50,6 +54,61 @@ bool FaceUsable(const json& frame) {
   return dropped != "no_face" && dropped != "landmarks_unstable" && dropped != "multiple_faces";
 }
 
+// The crop's camera: the fitter's lens on the frame, composed with the crop similarity
+// (x_crop = A x_frame + b, A = s R): focal s f, principal point A c + b, and the camera
+// turned about its axis by R. World = the frontal parent frame of the performance pose.
+render::Camera CropCamera(const cv::Mat& frame, const face::Similarity2d& image_from_crop,
+                          int crop_px, double fov_x_deg) {
+  const render::Camera full = render::Camera::FromFov(frame.cols, frame.rows, fov_x_deg,
+                                                      Eigen::Isometry3d::Identity());
+  const face::Similarity2d crop_from_image = face::Invert(image_from_crop);
+  const Eigen::Matrix2d a = crop_from_image.leftCols<2>();
+  const double s = std::sqrt(std::abs(a.determinant()));
+  render::Camera cam = full;
+  cam.width = cam.height = crop_px;
+  cam.fx = full.fx * s;
+  cam.fy = full.fy * s;
+  const Eigen::Vector2d c = a * Eigen::Vector2d(full.cx, full.cy) + crop_from_image.col(2);
+  cam.cx = c.x();
+  cam.cy = c.y();
+  Eigen::Matrix3d r3 = Eigen::Matrix3d::Identity();
+  r3.topLeftCorner<2, 2>() = a / s;
+  cam.cam_from_world = Eigen::Isometry3d::Identity();
+  cam.cam_from_world.linear() = r3 * Eigen::Vector3d(1, -1, -1).asDiagonal();
+  return cam;
+}
+
+absl::StatusOr<diffrender::FrameSolve> RefineByInverseRendering(
+    const MotionStageOptions& options, const MotionHead& head,
+    const deepfake::DeepfakeModel& model, const face::FaceTemplate& tmpl, const cv::Mat& frame,
+    const fit::Landmarks68& landmarks, const motion::FrameSolve& start) {
+  face::CropOptions co;
+  co.size_px = model.options().resolution;
+  ASSIGN_OR_RETURN(face::AlignedCrop crop, face::MakeAlignedCrop(frame, landmarks, tmpl, co));
+  ASSIGN_OR_RETURN(std::vector<cv::Mat> seg, model.SwapToB({crop.image}));
+  ASSIGN_OR_RETURN(render::ImageF target, diffrender::ImageFromBgr(seg[0]));
+  const render::Camera cam = CropCamera(frame, crop.image_from_crop, co.size_px,
+                                        options.landmark_fit.rigid.fov_x_deg);
+  ASSIGN_OR_RETURN(auto solver, diffrender::InverseRenderer::Create(head.rig, head.mesh, cam,
+                                                                    options.inverse_rendering));
+  const Eigen::VectorXf w0 = Eigen::Map<const Eigen::VectorXf>(start.weights.data(), start.weights.size());
+  return solver->Solve(target, nullptr,
+                       diffrender::PoseFromDegrees(start.pitch_deg, start.yaw_deg, start.roll_deg,
+                                                   start.translation_m),
+                       w0);
+}
+
+void ApplyInverseRendering(const diffrender::FrameSolve& ir, motion::FrameSolve* fs) {
+  constexpr double kRadToDeg = 180.0 / M_PI;
+  fs->pitch_deg = ir.pose[0] * kRadToDeg;
+  fs->yaw_deg = ir.pose[1] * kRadToDeg;
+  fs->roll_deg = ir.pose[2] * kRadToDeg;
+  fs->translation_m = ir.pose.tail<3>();
+  for (int k = 0; k < static_cast<int>(fs->weights.size()); ++k) {
+    fs->weights[k] = std::clamp(ir.weights[k], 0.0f, 1.0f);
+  }
+}
+
 }  // namespace
 
 std::string EffectiveSolver(const v1::StageRequest& request) {
@@ -57,18 +116,37 @@ std::string EffectiveSolver(const v1::StageRequest& request) {
   return s.empty() ? "regressor" : s;
 }
 
-bool SolverAvailable(const std::string& solver) { return solver == "landmarks"; }
+bool SolverAvailable(const std::string& solver) {
+  return solver == "landmarks" || solver == "inverse-rendering";
+}
 
-absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions&, const StageContext& ctx) {
+absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& options,
+                                                 const StageContext& ctx) {
   const std::string solver = EffectiveSolver(*ctx.request);
   if (!SolverAvailable(solver)) {
     return absl::FailedPreconditionError(absl::StrCat(
         "solver '", solver, "' not available in this build; use --solver=landmarks"));
   }
-  // The landmark fitter needs no synthetic set (the segmentation deepfake solvers do).
   StageResult result;
-  result.outputs["skipped"] = "solver=landmarks needs no synthetic segmentation set";
-  ctx.Report(1.0, result.outputs["skipped"]);
+  if (solver == "landmarks") {
+    // The landmark fitter needs no synthetic set (the segmentation deepfake solvers do).
+    result.outputs["skipped"] = "solver=landmarks needs no synthetic segmentation set";
+    ctx.Report(1.0, result.outputs["skipped"]);
+    return result;
+  }
+  motion::RandomRigSetOptions so = options.synthetic;
+  if (ctx.request->motion_options().synthetic_samples() > 0) {
+    so.count = ctx.request->motion_options().synthetic_samples();
+  }
+  RETURN_IF_ERROR(so.Validate());
+  ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
+  const std::string prefix = ctx.output_prefix() + "dataset";
+  auto progress = [&](double f, const std::string& m) { ctx.Report(f, m); };
+  ASSIGN_OR_RETURN(ObjectInfo manifest, motion::WriteRandomRigSet(head.mesh, head.rig, so, ctx.store,
+                                                                  prefix, ctx.cancel, progress));
+  result.outputs["dataset"] = prefix;
+  result.AddArtifact("synth-dataset/manifest.json", manifest.key, "application/json");
   return result;
 }
 
@@ -88,6 +166,19 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   motion::Performance perf;
   perf.fps = ClipFps(manifest);
   perf.solver = "landmarks";
+  // Inverse rendering (METHOD.md §8) refines each landmark solve against the segmentation
+  // deepfake of the frame.
+  std::unique_ptr<deepfake::DeepfakeModel> seg_model;
+  std::unique_ptr<face::FaceTemplate> tmpl;
+  if (solver == "inverse-rendering") {
+    ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
+    ASSIGN_OR_RETURN(seg_model, deepfake::DeepfakeModel::Load(*ctx.store, model_key));
+    ASSIGN_OR_RETURN(face::FaceTemplate t, face::LoadHeadFaceTemplate());
+    tmpl = std::make_unique<face::FaceTemplate>(std::move(t));
+    perf.solver = "inverse-rendering";
+  }
+  double ir_loss_before = 0, ir_loss_after = 0;
+  int ir_improved = 0;
   std::optional<Eigen::Isometry3d> last_pose;
   std::optional<Eigen::VectorXf> last_weights;
   int found = 0;
@@ -112,6 +203,20 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
         last_weights = fitted->weights;
         rms_sum += fitted->pose.rms_iod;
         ++found;
+        if (seg_model != nullptr) {
+          ASSIGN_OR_RETURN(cv::Mat frame, media::LoadFrame(ctx.store, fe));
+          ASSIGN_OR_RETURN(diffrender::FrameSolve ir,
+                           RefineByInverseRendering(options, head, *seg_model, *tmpl, frame, lm, fs));
+          // Keep the landmark solve where inverse rendering did not lower the loss.
+          ir_loss_before += ir.initial_loss;
+          if (ir.final_loss < ir.initial_loss) {
+            ApplyInverseRendering(ir, &fs);
+            ir_loss_after += ir.final_loss;
+            ++ir_improved;
+          } else {
+            ir_loss_after += ir.initial_loss;
+          }
+        }
       }
     }
     if (!fs.face_found) {
@@ -138,6 +243,9 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
                            {"frames", n},
                            {"frames_with_face", found},
                            {"mean_landmark_rms_iod", rms_sum / found},
+                           {"mean_seg_loss_before", seg_model ? ir_loss_before / found : 0.0},
+                           {"mean_seg_loss_after", seg_model ? ir_loss_after / found : 0.0},
+                           {"frames_refined_by_inverse_rendering", ir_improved},
                            {"fps", perf.fps},
                            {"head", head.is_avatar ? "avatar" : "template"}}));
   StageResult result;

@@ -1,4 +1,4 @@
 # Training worker stages: the deepfake train stage.
 avatar_library(avatar_training SRCS training_stages.cc
-  DEPS avatar_stage avatar_deepfake avatar_face avatar_render ${OpenCV_LIBS}
+  DEPS avatar_stage avatar_deepfake avatar_face avatar_render avatar_motion_lib ${OpenCV_LIBS}
        nlohmann_json::nlohmann_json)

@@ -9,19 +9,14 @@
 #include "common/deepfake/trainer.h"
 #include "common/face/aligned_crop.h"
 #include "common/face/head_face_template.h"
+#include "common/motion/segset_dataset.h"
 #include "common/render/turntable_dataset.h"
 #include "common/util/status_macros.h"
+#include "services/stage/analysed_frames.h"
+#include "services/stage/stage_io.h"
 
 namespace avatar {
 namespace {
-
-absl::StatusOr<cv::Mat> DecodeImage(const std::string& bytes, const std::string& key) {
-  cv::Mat m = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U,
-                                    const_cast<char*>(bytes.data())),
-                           cv::IMREAD_COLOR);
-  if (m.empty()) return absl::DataLossError(absl::StrCat("cannot decode image ", key));
-  return m;
-}
 
 // A: the curated real crops (already similarity-aligned by their landmarks).
 absl::StatusOr<std::vector<cv::Mat>> LoadRealCrops(ObjectStore* store, const std::string& key,
@@ -34,35 +29,69 @@ absl::StatusOr<std::vector<cv::Mat>> LoadRealCrops(ObjectStore* store, const std
   std::vector<cv::Mat> out;
   for (const auto& item : dataset["items"]) {
     const std::string crop_key = item.value("crop_key", "");
-    ASSIGN_OR_RETURN(std::string bytes, store->Get(crop_key));
-    ASSIGN_OR_RETURN(cv::Mat img, DecodeImage(bytes, crop_key));
+    ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, crop_key));
     cv::resize(img, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
     out.push_back(img);
   }
   return out;
 }
 
-// B: the turntable renders, aligned exactly like the real crops (similarity to the same
-// template by their projected landmarks), so both domains frame the face the same way.
-absl::StatusOr<std::vector<cv::Mat>> LoadRenders(ObjectStore* store, const std::string& prefix,
+// Synthetic images aligned exactly like the real crops (similarity to the same template by
+// their projected landmarks), so both domains frame the face the same way.
+struct SyntheticImage {
+  std::string key;
+  int index = 0;
+  const std::vector<render::ProjectedLandmark>* landmarks = nullptr;
+};
+absl::StatusOr<std::vector<cv::Mat>> LoadAligned(ObjectStore* store,
+                                                 const std::vector<SyntheticImage>& images,
                                                  int resolution) {
-  ASSIGN_OR_RETURN(render::TurntableDataset ds, render::ReadTurntableManifest(store, prefix));
-  // The template the curate stage aligned the real crops to.
+  // The template the analyze stage aligned the real crops to.
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
   std::vector<cv::Mat> out;
   face::CropOptions crop;
   crop.size_px = resolution;
-  for (const auto& s : ds.samples) {
-    ASSIGN_OR_RETURN(std::string bytes, store->Get(s.color_key));
-    ASSIGN_OR_RETURN(cv::Mat img, DecodeImage(bytes, s.color_key));
-    if (s.landmarks.size() != face::kNumLandmarks) {
-      return absl::DataLossError(absl::StrCat("turntable sample ", s.index, " lacks 68 landmarks"));
+  for (const SyntheticImage& s : images) {
+    ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, s.key));
+    if (s.landmarks->size() != face::kNumLandmarks) {
+      return absl::DataLossError(absl::StrCat("synthetic sample ", s.index, " lacks 68 landmarks"));
     }
     face::Landmarks2d lm;
-    for (int i = 0; i < face::kNumLandmarks; ++i) lm[i] = s.landmarks[i].pixel.cast<double>();
+    for (int i = 0; i < face::kNumLandmarks; ++i) lm[i] = (*s.landmarks)[i].pixel.cast<double>();
     auto aligned = face::MakeAlignedCrop(img, lm, tmpl, crop);
-    if (!aligned.ok()) return Annotate(aligned.status(), absl::StrCat("turntable sample ", s.index));
+    if (!aligned.ok()) return Annotate(aligned.status(), absl::StrCat("synthetic sample ", s.index));
     out.push_back(aligned->image);
+  }
+  return out;
+}
+
+// B of an avatar job: the turntable renders.
+absl::StatusOr<std::vector<cv::Mat>> LoadRenders(ObjectStore* store, const std::string& prefix,
+                                                 int resolution) {
+  ASSIGN_OR_RETURN(render::TurntableDataset ds, render::ReadTurntableManifest(store, prefix));
+  std::vector<SyntheticImage> images;
+  for (const auto& s : ds.samples) images.push_back({s.color_key, s.index, &s.landmarks});
+  return LoadAligned(store, images, resolution);
+}
+
+// B of a motion job: the random rig set's segmentation images (T_seg).
+absl::StatusOr<std::vector<cv::Mat>> LoadSegmentations(ObjectStore* store,
+                                                       const std::string& prefix, int resolution) {
+  ASSIGN_OR_RETURN(motion::SegSetDataset ds, motion::ReadSegSetManifest(store, prefix));
+  std::vector<SyntheticImage> images;
+  for (const auto& s : ds.samples) images.push_back({s.segmentation_key, s.params.index, &s.landmarks});
+  return LoadAligned(store, images, resolution);
+}
+
+// A of a motion job: every usable frame's aligned crop.
+absl::StatusOr<std::vector<cv::Mat>> LoadFrameCrops(ObjectStore* store, const std::string& key,
+                                                    int resolution) {
+  ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(store, key));
+  std::vector<cv::Mat> out;
+  for (const AnalysedFrame& f : set.frames) {
+    ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, f.crop_key));
+    cv::resize(img, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
+    out.push_back(img);
   }
   return out;
 }
@@ -71,36 +100,45 @@ absl::StatusOr<std::vector<cv::Mat>> LoadRenders(ObjectStore* store, const std::
 
 absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
                                           const StageContext& ctx) {
-  if (ctx.request->kind() != v1::CREATE_AVATAR) {
-    if (ctx.Input("synth-dataset.skipped").ok()) {
-      // The landmark solver needs no segmentation deepfake.
-      StageResult skipped;
-      skipped.outputs["skipped"] = "no segmentation deepfake needed for this solver";
-      return skipped;
-    }
-    return absl::FailedPreconditionError(
-        "train for motion capture needs the segmentation dataset (synth-dataset stage)");
+  const bool motion = ctx.request->kind() == v1::TRACK_MOTION;
+  if (motion && ctx.Input("synth-dataset.skipped").ok()) {
+    // The landmark solver needs no segmentation deepfake.
+    StageResult skipped;
+    skipped.outputs["skipped"] = "no segmentation deepfake needed for this solver";
+    return skipped;
   }
   const v1::AvatarOptions& ao = ctx.request->avatar_options();
   deepfake::TrainOptions topts;
   topts.model.resolution = ao.train_resolution() > 0 ? ao.train_resolution() : options.default_resolution;
   topts.max_steps = ao.train_steps() > 0 ? ao.train_steps() : options.default_steps;
+  if (motion && ctx.request->motion_options().train_steps() > 0) {
+    topts.max_steps = ctx.request->motion_options().train_steps();
+  }
   topts.max_wall_s = options.max_wall_s;
   topts.checkpoint_every = options.checkpoint_every;
   topts.preview_every = options.preview_every;
   RETURN_IF_ERROR(topts.Validate());
 
-  ASSIGN_OR_RETURN(std::string curated_key, ctx.Input("curate.dataset"));
-  ASSIGN_OR_RETURN(std::string turntable_prefix, ctx.Input("turntable.dataset"));
   deepfake::TrainingData data;
-  ASSIGN_OR_RETURN(data.a, LoadRealCrops(ctx.store, curated_key, topts.model.resolution));
-  ASSIGN_OR_RETURN(data.b, LoadRenders(ctx.store, turntable_prefix, topts.model.resolution));
+  if (motion) {
+    // Segmentation deepfake (METHOD.md §4.1): real frames <-> T_seg renders of the rig.
+    ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
+    ASSIGN_OR_RETURN(std::string segset_prefix, ctx.Input("synth-dataset.dataset"));
+    ASSIGN_OR_RETURN(data.a, LoadFrameCrops(ctx.store, frames_key, topts.model.resolution));
+    ASSIGN_OR_RETURN(data.b, LoadSegmentations(ctx.store, segset_prefix, topts.model.resolution));
+  } else {
+    ASSIGN_OR_RETURN(std::string curated_key, ctx.Input("curate.dataset"));
+    ASSIGN_OR_RETURN(std::string turntable_prefix, ctx.Input("turntable.dataset"));
+    ASSIGN_OR_RETURN(data.a, LoadRealCrops(ctx.store, curated_key, topts.model.resolution));
+    ASSIGN_OR_RETURN(data.b, LoadRenders(ctx.store, turntable_prefix, topts.model.resolution));
+  }
   if (data.a.empty() || data.b.empty()) {
     return absl::FailedPreconditionError(absl::StrCat("train needs real crops and renders; got ",
                                                       data.a.size(), " and ", data.b.size()));
   }
   ctx.Report(0, absl::StrCat("training on ", data.a.size(), " real crops and ", data.b.size(),
-                             " renders at ", topts.model.resolution, "²"));
+                             motion ? " segmentation renders" : " renders", " at ",
+                             topts.model.resolution, "²"));
 
   deepfake::TrainerStorage storage;
   storage.store = ctx.store;

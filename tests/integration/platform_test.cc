@@ -292,6 +292,38 @@ TEST(PlatformTest, TrackMotionWithLandmarkSolver) {
   EXPECT_LT(report["mean_landmark_rms_iod"].get<double>(), 0.06);
 }
 
+TEST(PlatformTest, TrackMotionWithInverseRendering) {
+  TestServer server;
+  auto client = server.NewClient();
+  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  ASSERT_TRUE(video.ok()) << video.status();
+  v1::MotionOptions mo;  // small: the point is the path, not the quality
+  mo.set_solver("inverse-rendering");
+  mo.set_extract_fps(2);
+  mo.set_synthetic_samples(40);
+  mo.set_train_steps(2);
+  auto job = client->TrackMotion(video->video_id(), "", mo);
+  ASSERT_TRUE(job.ok()) << job.status();
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok());
+  ASSERT_EQ(done->state(), v1::SUCCEEDED) << done->DebugString();
+  bool has_segset = false;
+  for (const auto& a : done->artifacts()) has_segset |= a.name() == "synth-dataset/manifest.json";
+  EXPECT_TRUE(has_segset);
+  TempDir out;
+  ASSERT_TRUE(client->Download(job->job_id(), "solve/report.json", out.path() + "/r.json").ok());
+  auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
+  EXPECT_EQ(report["solver"], "inverse-rendering");
+  EXPECT_EQ(report["frames"], 6);  // 3 s at 2 fps
+  EXPECT_EQ(report["frames_with_face"], 6);
+  // The solver descends on the segmentation loss from the landmark start.
+  EXPECT_LE(report["mean_seg_loss_after"].get<double>(), report["mean_seg_loss_before"].get<double>());
+  ASSERT_TRUE(client->Download(job->job_id(), "performance.glb", out.path() + "/p.glb").ok());
+  auto vr = gltf::RunGltfValidator(out.path() + "/p.glb");
+  ASSERT_TRUE(vr.ok()) << vr.status();
+  EXPECT_EQ((*vr)["issues"]["numErrors"], 0);
+}
+
 TEST(PlatformTest, TrackMotionDefaultSolverIsNotInThisBuild) {
   TestServer server;
   auto client = server.NewClient();
