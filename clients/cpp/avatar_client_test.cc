@@ -140,22 +140,26 @@ TEST_F(AvatarClientTest, ResumeUploadBrokenHalfWayContinuesFromCommittedBytes) {
   auto broken_client = NewClient(breaking);
   ASSERT_NE(broken_client, nullptr);
 
-  auto session = broken_client->StartUpload(kClip);
-  ASSERT_TRUE(session.ok()) << session.status();
-  EXPECT_EQ(session->committed_bytes(), 0);
-  auto broken = broken_client->ResumeUpload(session->upload_id(), kClip);
-  ASSERT_EQ(broken.status().code(), absl::StatusCode::kAborted) << broken.status();
-  EXPECT_THAT(broken.status().message(), HasSubstr(session->upload_id()));
-  EXPECT_THAT(broken.status().message(), HasSubstr("test hook"));
-
-  // The server commits what a dropped stream delivered once it notices the drop (polled for
-  // up to 20 s: on a loaded CI machine the server's handler can take seconds to run).
+  // The server commits what a dropped stream delivered once it notices the drop. Under load
+  // the cancel can reach the server before its handler read any chunk (then 0 bytes are
+  // committed, which is correct but tests nothing), so the broken upload is tried up to 3
+  // times, each polled for up to 10 s.
+  absl::StatusOr<v1::Upload> session;
   int64_t committed = 0;
-  for (int i = 0; i < 400 && committed == 0; ++i) {
-    auto up = client_->GetUpload(session->upload_id());
-    ASSERT_TRUE(up.ok()) << up.status();
-    committed = up->committed_bytes();
-    if (committed == 0) usleep(50 * 1000);
+  for (int attempt = 0; attempt < 3 && committed == 0; ++attempt) {
+    session = broken_client->StartUpload(kClip);
+    ASSERT_TRUE(session.ok()) << session.status();
+    EXPECT_EQ(session->committed_bytes(), 0);
+    auto broken = broken_client->ResumeUpload(session->upload_id(), kClip);
+    ASSERT_EQ(broken.status().code(), absl::StatusCode::kAborted) << broken.status();
+    EXPECT_THAT(broken.status().message(), HasSubstr(session->upload_id()));
+    EXPECT_THAT(broken.status().message(), HasSubstr("test hook"));
+    for (int i = 0; i < 200 && committed == 0; ++i) {
+      auto up = client_->GetUpload(session->upload_id());
+      ASSERT_TRUE(up.ok()) << up.status();
+      committed = up->committed_bytes();
+      if (committed == 0) usleep(50 * 1000);
+    }
   }
   EXPECT_GT(committed, 0);
   EXPECT_LE(committed, break_at);
@@ -171,12 +175,9 @@ TEST_F(AvatarClientTest, ResumeUploadBrokenHalfWayContinuesFromCommittedBytes) {
   EXPECT_EQ(video->size_bytes(), size);
 }
 
-// DISABLED until the coordinator's UploadManager::Receive handles a stream that starts
-// while the dropped one is still committing (the SDK reconnects after ~initial_backoff_s):
-// (1) a first chunk at a stale offset aborts the whole session with INVALID_ARGUMENT
-// ("chunk offset gap") where the proto promises FAILED_PRECONDITION + GetUpload; (2) both
-// streams write the same part key "part-<committed>", and the losing stream's cleanup
-// deletes the winner's part, so Finalize answers NOT_FOUND. Fails ~4 runs in 5 today.
+// The SDK reconnects by itself after a dropped stream, possibly while the server still
+// commits the dropped one: a stale first offset answers FAILED_PRECONDITION (the SDK asks
+// GetUpload and continues) and each stream writes its own part keys.
 TEST_F(AvatarClientTest, UploadResumesByItselfAfterADroppedStream) {
   ClientOptions dropping;
   dropping.test_abort_after_bytes = 3 * kTestChunkBytes;
