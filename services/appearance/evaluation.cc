@@ -33,13 +33,9 @@ nlohmann::json EvaluationResult::ToJson() const {
           {"frames", frames_json}};
 }
 
-absl::Status RenderTextured(render::Renderer& renderer, const head::HeadMesh& mesh,
+absl::Status RenderTextured(render::Renderer& renderer, const HeadGeometry& head,
                             const render::Texture& texture, const render::Camera& camera,
                             int supersampling, cv::Mat* bgr, cv::Mat* face_mask) {
-  render::RenderMesh rm;
-  rm.positions = mesh.positions;
-  rm.uvs = mesh.uvs;
-  rm.triangles = mesh.triangles;
   render::RenderOptions ro;
   ro.supersampling = supersampling;
   ro.ambient = 1.0f;
@@ -49,14 +45,14 @@ absl::Status RenderTextured(render::Renderer& renderer, const head::HeadMesh& me
   ro.output_depth = false;
   ro.output_normals = false;
   render::RenderOutputs out;
-  RETURN_IF_ERROR(renderer.Render(rm, camera, &texture, nullptr, ro, {}, &out));
+  RETURN_IF_ERROR(renderer.Render(head.mesh, camera, &texture, nullptr, ro, {}, &out));
   const int w = camera.width, h = camera.height;
   *bgr = texture::Bgr8FromRgb(out.color);
   *face_mask = cv::Mat::zeros(h, w, CV_8U);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
       const int32_t t = *out.triangle_id.at(x, y);
-      if (t >= 0 && *out.coverage.at(x, y) >= 0.999f && mesh.triangle_part[t] == head::Part::kFace) {
+      if (t >= 0 && *out.coverage.at(x, y) >= 0.999f && head.part[t] == head::Part::kFace) {
         face_mask->at<uint8_t>(y, x) = 255;
       }
     }
@@ -74,6 +70,7 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
     return absl::FailedPreconditionError("evaluation needs held-out frames (holdout_fraction > 0)");
   }
   ASSIGN_OR_RETURN(fit::RigidFitContext fit_ctx, fit::RigidFitContext::Create(mesh));
+  ASSIGN_OR_RETURN(HeadGeometry geometry, PrepareHeadGeometry(mesh));
   render::Renderer renderer;
   EvaluationResult result;
   const int n = std::min<int>(held_out.size(), options.max_frames);
@@ -86,8 +83,8 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
     ASSIGN_OR_RETURN(fit::RigidFit pose, fit::FitRigidPose(fit_ctx, mesh, mesh.positions, v.landmarks,
                                                            v.image.cols, v.image.rows, options.pose_fit));
     cv::Mat img_ours, img_base, mask, unused;
-    RETURN_IF_ERROR(RenderTextured(renderer, mesh, ours, pose.camera, options.supersampling, &img_ours, &mask));
-    RETURN_IF_ERROR(RenderTextured(renderer, mesh, baseline, pose.camera, options.supersampling, &img_base, &unused));
+    RETURN_IF_ERROR(RenderTextured(renderer, geometry, ours, pose.camera, options.supersampling, &img_ours, &mask));
+    RETURN_IF_ERROR(RenderTextured(renderer, geometry, baseline, pose.camera, options.supersampling, &img_base, &unused));
     if (options.mask_erode_px > 0) {
       cv::erode(mask, mask, cv::getStructuringElement(cv::MORPH_RECT,
                                                       cv::Size(2 * options.mask_erode_px + 1,

@@ -45,7 +45,7 @@ struct EvaluationResult {
 
 // The head rendered with `texture` (unlit: the texture already holds the lit appearance) into
 // `camera`: 8-bit BGR, and the face-skin mask (CV_8U) of fully covered pixels.
-absl::Status RenderTextured(render::Renderer& renderer, const head::HeadMesh& mesh,
+absl::Status RenderTextured(render::Renderer& renderer, const HeadGeometry& head,
                             const render::Texture& texture, const render::Camera& camera,
                             int supersampling, cv::Mat* bgr, cv::Mat* face_mask);
 

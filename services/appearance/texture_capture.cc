@@ -17,14 +17,6 @@
 namespace avatar {
 namespace {
 
-render::RenderMesh ToRenderMesh(const head::HeadMesh& mesh) {
-  render::RenderMesh rm;
-  rm.positions = mesh.positions;
-  rm.uvs = mesh.uvs;
-  rm.triangles = mesh.triangles;
-  return rm;
-}
-
 // A view of nothing: no pixel sees the head.
 ViewGeometry EmptyGeometry(int width, int height) {
   ViewGeometry g;
@@ -108,17 +100,26 @@ absl::Status TextureCaptureOptions::Validate() const {
   return g.Validate();
 }
 
+absl::StatusOr<HeadGeometry> PrepareHeadGeometry(const head::HeadMesh& mesh) {
+  HeadGeometry h;
+  h.mesh.positions = mesh.positions;
+  h.mesh.uvs = mesh.uvs;
+  h.mesh.triangles = mesh.triangles;
+  ASSIGN_OR_RETURN(h.chart, texture::ChartOfTriangle(mesh));
+  h.part = mesh.triangle_part;
+  return h;
+}
+
 absl::StatusOr<ViewGeometry> RenderViewGeometry(render::Renderer& renderer,
-                                                const head::HeadMesh& mesh,
+                                                const HeadGeometry& head,
                                                 const render::Camera& camera) {
-  ASSIGN_OR_RETURN(std::vector<uint8_t> chart_of_triangle, texture::ChartOfTriangle(mesh));
   render::RenderOptions ro;
   ro.supersampling = 1;
   ro.output_color = false;
   ro.output_segmentation = false;
   ro.output_depth = false;
   render::RenderOutputs out;
-  RETURN_IF_ERROR(renderer.Render(ToRenderMesh(mesh), camera, nullptr, nullptr, ro, {}, &out));
+  RETURN_IF_ERROR(renderer.Render(head.mesh, camera, nullptr, nullptr, ro, {}, &out));
   const int w = camera.width, h = camera.height;
   ViewGeometry g = EmptyGeometry(w, h);
   for (int y = 0; y < h; ++y) {
@@ -133,9 +134,9 @@ absl::StatusOr<ViewGeometry> RenderViewGeometry(render::Renderer& renderer,
       const float cosv = -(n[0] * ray.x() + n[1] * ray.y() + n[2] * ray.z());
       g.uv.at<cv::Vec2f>(y, x) = cv::Vec2f(uv[0], uv[1]);
       g.valid.at<uint8_t>(y, x) = 1;
-      g.chart.at<uint8_t>(y, x) = chart_of_triangle[t];
+      g.chart.at<uint8_t>(y, x) = head.chart[t];
       g.weight.at<float>(y, x) = std::max(0.f, cosv);
-      g.part.at<uint8_t>(y, x) = static_cast<uint8_t>(mesh.triangle_part[t]);
+      g.part.at<uint8_t>(y, x) = static_cast<uint8_t>(head.part[t]);
     }
   }
   return g;
@@ -161,9 +162,9 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
   auto report = [&](double f, const std::string& m) { if (progress) progress(f, m); };
   auto check_cancel = [&]() { return cancel ? cancel->Check() : absl::OkStatus(); };
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
-  ASSIGN_OR_RETURN(std::vector<uint8_t> chart_of_triangle, texture::ChartOfTriangle(mesh));
+  ASSIGN_OR_RETURN(HeadGeometry geometry, PrepareHeadGeometry(mesh));
   ASSIGN_OR_RETURN(cv::Mat texel_chart, texture::RasterizeCharts(mesh.uvs, mesh.triangles,
-                                                                 chart_of_triangle,
+                                                                 geometry.chart,
                                                                  options.texture_size));
   texture::GatherOptions gopts = options.gather;
   gopts.size = options.texture_size;
@@ -187,7 +188,7 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
   texture::PhotonMapBuilder face_photons;
   for (size_t i = 0; i < renders.size(); ++i) {
     RETURN_IF_ERROR(check_cancel());
-    ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, mesh, renders[i].camera));
+    ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, geometry, renders[i].camera));
     ViewGeometry c = WarpToCrop(g, image_from_crop[i], res);
     // The deepfake is trusted on the face chart inside the face outline only: the hull of
     // the jaw line and brows (landmarks 0-26) in crop pixels. Beyond it (forehead, the
@@ -243,7 +244,7 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
     if (!pose.ok()) return Annotate(pose.status(), absl::StrCat("pose fit of frame ", m.id));
     rms_sum += pose->rms_iod;
     ++fitted;
-    ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, mesh, pose->camera));
+    ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, geometry, pose->camera));
     texture::ViewWeighting vw;
     vw.pixel_weight = ViewAngleWeight(g.weight, options.min_view_cos);
     vw.erode_px = options.head_erode_px;

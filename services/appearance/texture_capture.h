@@ -72,9 +72,17 @@ struct ViewGeometry {
   cv::Mat part;    // CV_8U, head::Part of the triangle, 255 outside
 };
 
-// Renders the geometry outputs of `mesh` (head frame positions) through camera.
+// The head prepared once for the many renders of a capture or an evaluation.
+struct HeadGeometry {
+  render::RenderMesh mesh;          // positions (head frame), uvs, triangles
+  std::vector<uint8_t> chart;       // texture chart per triangle (texture/charts.h)
+  std::vector<head::Part> part;     // part per triangle
+};
+absl::StatusOr<HeadGeometry> PrepareHeadGeometry(const head::HeadMesh& mesh);
+
+// Renders the geometry outputs of the head through camera.
 absl::StatusOr<ViewGeometry> RenderViewGeometry(render::Renderer& renderer,
-                                                const head::HeadMesh& mesh,
+                                                const HeadGeometry& head,
                                                 const render::Camera& camera);
 
 struct CapturedTexture {

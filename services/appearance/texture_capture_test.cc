@@ -79,10 +79,9 @@ class TextureCaptureTest : public ::testing::Test {
     std::mt19937 rng(7);
     std::normal_distribution<double> noise(0.0, kLandmarkNoisePx);
     render::Renderer renderer;
-    render::RenderMesh rm;
-    rm.positions = head_->positions;
-    rm.uvs = head_->uvs;
-    rm.triangles = head_->triangles;
+    auto geometry = PrepareHeadGeometry(*head_);
+    EXPECT_TRUE(geometry.ok()) << geometry.status();
+    const render::RenderMesh& rm = geometry->mesh;
     const Eigen::Matrix3d flip = Eigen::Vector3d(1, -1, -1).asDiagonal();
     int k = 0;
     for (double pitch : {-12.0, 0.0, 12.0}) {
