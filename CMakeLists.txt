@@ -46,6 +46,7 @@ foreach(dir
     common/texture
     common/diffrender
     common/motion
+    common/regress
     services/stage
     services/storage
     services/ingestion

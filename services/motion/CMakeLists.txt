@@ -7,5 +7,5 @@ avatar_library(avatar_motion SRCS motion_stages.cc motion_head.cc
 
 # Synthetic ground-truth evaluation of the motion solvers (issue #7).
 add_executable(motion_eval motion_eval_main.cc)
-target_link_libraries(motion_eval PRIVATE avatar_motion avatar_face avatar_texture absl::flags
+target_link_libraries(motion_eval PRIVATE avatar_motion avatar_motion_metrics avatar_face avatar_texture absl::flags
                       absl::flags_parse)

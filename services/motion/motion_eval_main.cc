@@ -1,116 +1,490 @@
-// motion_eval: synthetic ground truth for motion capture (issue #7 evaluation). Renders the
-// rig with a face texture (e.g. a CreateAvatar job's texture/texture.png) at known head pose
-// and ARKit weights (the random sparse rig set's sampler), runs the real pipeline on each
-// frame (dlib detection + 68 landmarks, then the solver) and reports pose MAE, jawOpen MAE
-// and the blendshape RMSE. Solver: landmarks (the only one in this build).
-//
-//   motion_eval --texture=texture.png [--frames=60] [--yaw_max_deg=40] [--seed=1]
+// motion_eval: synthetic ground truth and stability measurements for motion capture (issue
+// #7). Sub-commands:
+//   make-clip  --texture=T.png --frames=N --fps=25 --out_dir=D [--yaw_max_deg=40] [--seed=1]
+//              The textured rig at KNOWN, smoothly moving pose and ARKit weights (Catmull-Rom
+//              through random sparse keyframes of the §7 sampler every --key_every frames,
+//              jawOpen redrawn on --jaw_open_fraction of them), 640x480, as D/clip.mp4 plus
+//              D/truth.json (performance JSON, time_s = i / fps).
+//   compare    --truth=truth.json --solved=performance.json [--smooth]
+//              JSON of CompareToTruth + Jitter (no --truth: jitter only, e.g. a still clip).
+//   still-clip --image=face.png | --video=V --frame_index=K, --frames=50 --fps=25 --out=still.mp4
+//              One real frame repeated with per-frame sensor noise (+ optional sub-pixel
+//              shake): every change in a solve of it is jitter.
+//   direct     --texture=T.png [--frames=60] [--yaw_max_deg=40] [--seed=1]
+//              Renders random rig samples and runs dlib + the landmark fitter in-process.
+#include <algorithm>
 #include <cmath>
-#include <cstdio>
+#include <fstream>
 #include <iostream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
+#include "absl/strings/str_cat.h"
 #include "common/face/face_analyzer.h"
 #include "common/face/head_face_template.h"
 #include "common/fit/expression_fit.h"
 #include "common/head/template_head.h"
+#include "common/motion/motion_metrics.h"
+#include "common/motion/performance.h"
 #include "common/motion/random_rig_set.h"
+#include "common/motion/temporal_filter.h"
 #include "common/render/renderer.h"
 #include "common/rig/arkit.h"
 #include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
 
-ABSL_FLAG(std::string, texture, "", "face texture PNG in the head's UV atlas (required)");
-ABSL_FLAG(int, frames, 60, "synthetic frames");
+ABSL_FLAG(std::string, texture, "", "face texture PNG in the head's UV atlas (make-clip, direct)");
+ABSL_FLAG(int, frames, 0, "frames (default: make-clip 100, still-clip 50, direct 60)");
+ABSL_FLAG(double, fps, 25, "frame rate of the written clip");
 ABSL_FLAG(double, yaw_max_deg, 40, "largest |yaw| sampled (dlib's detector is frontal)");
 ABSL_FLAG(int, seed, 1, "sampler seed");
+ABSL_FLAG(std::string, out_dir, "", "make-clip: output folder (clip.mp4, truth.json)");
+ABSL_FLAG(int, key_every, 10, "make-clip: frames between random keyframes");
+ABSL_FLAG(double, jaw_open_fraction, 0.5,
+          "make-clip: fraction of keyframes whose jawOpen is redrawn uniform in [0, 1] (the "
+          "§7 sampler alone opens the jaw in ~1 key of 8, too rarely to score jawOpen)");
+ABSL_FLAG(std::string, fourcc, "avc1", "video codec (fallback mp4v when it cannot open)");
+ABSL_FLAG(std::string, truth, "", "compare: ground-truth performance JSON");
+ABSL_FLAG(std::string, solved, "", "compare: solved performance JSON");
+ABSL_FLAG(bool, smooth, false, "compare: also score the solve after SmoothPerformance");
+ABSL_FLAG(double, pose_sigma_frames, avatar::motion::TemporalFilterOptions{}.pose_sigma_frames,
+          "compare --smooth: pose Gaussian sigma (frames)");
+ABSL_FLAG(double, weights_sigma_frames,
+          avatar::motion::TemporalFilterOptions{}.weights_sigma_frames,
+          "compare --smooth: weights Gaussian sigma (frames)");
+ABSL_FLAG(std::string, image, "", "still-clip: the still frame (any OpenCV-readable image)");
+ABSL_FLAG(std::string, video, "", "still-clip: take the frame from this video instead");
+ABSL_FLAG(int, frame_index, 10, "still-clip: frame of --video to use");
+ABSL_FLAG(double, noise_sigma, 2.0, "still-clip: per-pixel Gaussian sensor noise (8-bit levels)");
+ABSL_FLAG(double, shake_px, 0.0, "still-clip: uniform random sub-pixel shift per frame, +-px");
+ABSL_FLAG(std::string, out, "", "still-clip: output video path");
 
 namespace avatar {
 namespace {
 
-absl::Status Run() {
-  cv::Mat tex = cv::imread(absl::GetFlag(FLAGS_texture), cv::IMREAD_COLOR);
-  if (tex.empty()) return absl::InvalidArgumentError("--texture: cannot read a PNG");
-  ASSIGN_OR_RETURN(render::Texture texture, texture::TextureFromBgr8(tex));
-  ASSIGN_OR_RETURN(head::HeadMesh mesh, head::LoadTemplateHead());
-  ASSIGN_OR_RETURN(rig::Rig rig, rig::BuildArkitRig(mesh));
-  ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(mesh, rig));
-  ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
-  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
+using json = nlohmann::json;
 
+constexpr int kClipWidth = 640, kClipHeight = 480;
+
+int FramesFlag(int default_frames) {
+  const int f = absl::GetFlag(FLAGS_frames);
+  return f > 0 ? f : default_frames;
+}
+
+absl::StatusOr<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+absl::Status WriteFile(const std::string& path, const std::string& bytes) {
+  std::ofstream out(path, std::ios::binary);
+  out << bytes;
+  out.close();
+  if (!out) return absl::UnavailableError(absl::StrCat("cannot write ", path));
+  return absl::OkStatus();
+}
+
+// The textured template head, its rig and a colour-only renderer.
+struct TexturedHead {
+  head::HeadMesh mesh;
+  rig::Rig rig;
+  render::Texture texture;
+  render::RenderMesh render_mesh;
+  render::RenderOptions options;
+  render::Renderer renderer;
+  Eigen::Matrix3Xf posed;
+
+  absl::Status Load(const std::string& texture_path) {
+    cv::Mat tex = cv::imread(texture_path, cv::IMREAD_COLOR);
+    if (tex.empty()) return absl::InvalidArgumentError("--texture: cannot read the image " + texture_path);
+    ASSIGN_OR_RETURN(texture, texture::TextureFromBgr8(tex));
+    ASSIGN_OR_RETURN(mesh, head::LoadTemplateHead());
+    ASSIGN_OR_RETURN(rig, rig::BuildArkitRig(mesh));
+    render_mesh.uvs = mesh.uvs;
+    render_mesh.triangles = mesh.triangles;
+    options.background = Eigen::Vector3f(0.35f, 0.45f, 0.55f);
+    options.ambient = 0.6f;
+    options.diffuse = 0.4f;
+    options.output_segmentation = options.output_uv = options.output_depth = false;
+    options.output_normals = options.output_triangle_ids = false;
+    return absl::OkStatus();
+  }
+
+  // The head at the frame's pose seen by the solve stage's lens, as 8-bit BGR.
+  absl::StatusOr<cv::Mat> Render(const motion::FrameSolve& f, int width, int height) {
+    Eigen::VectorXf w(motion::kNumWeights);
+    for (int i = 0; i < motion::kNumWeights; ++i) w[i] = f.weights[i];
+    RETURN_IF_ERROR(rig::EvaluateRig(rig, w, &posed));
+    render_mesh.positions = posed;
+    // The service's CameraFromPose is what PoseFromCamera inverts in the solve stage; the
+    // metrics library repeats it, so check they agree before trusting either.
+    const Eigen::Isometry3d cam_from_head = CameraFromPose(f);
+    if (!cam_from_head.isApprox(motion::CamFromHeadOfPose(f), 1e-9)) {
+      return absl::InternalError("CameraFromPose and motion::CamFromHeadOfPose disagree");
+    }
+    const render::Camera cam = render::Camera::FromFov(
+        width, height, fit::RigidFitOptions{}.fov_x_deg, cam_from_head);
+    render::RenderOutputs out;
+    RETURN_IF_ERROR(renderer.Render(render_mesh, cam, &texture, nullptr, options, {}, &out));
+    return texture::Bgr8FromRgb(out.color);
+  }
+};
+
+motion::FrameSolve FrameOfSample(const motion::RigSample& s) {
+  motion::FrameSolve f;
+  f.face_found = true;
+  f.pitch_deg = s.pitch_deg;
+  f.yaw_deg = s.yaw_deg;
+  f.roll_deg = s.roll_deg;
+  f.translation_m = Eigen::Vector3d(0.0, 0.0, -0.6);
+  for (int i = 0; i < motion::kNumWeights; ++i) f.weights[i] = s.weights[i];
+  return f;
+}
+
+// Catmull-Rom through p0..p3 at t in [0, 1] between p1 and p2.
+double CatmullRom(double p0, double p1, double p2, double p3, double t) {
+  return 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t * t +
+                (3 * p1 - p0 - 3 * p2 + p3) * t * t * t);
+}
+
+motion::FrameSolve Interpolate(const std::vector<motion::FrameSolve>& k, int seg, double t) {
+  const motion::FrameSolve &a = k[seg], &b = k[seg + 1], &c = k[seg + 2], &d = k[seg + 3];
+  motion::FrameSolve f;
+  f.face_found = true;
+  f.pitch_deg = CatmullRom(a.pitch_deg, b.pitch_deg, c.pitch_deg, d.pitch_deg, t);
+  f.yaw_deg = CatmullRom(a.yaw_deg, b.yaw_deg, c.yaw_deg, d.yaw_deg, t);
+  f.roll_deg = CatmullRom(a.roll_deg, b.roll_deg, c.roll_deg, d.roll_deg, t);
+  for (int i = 0; i < 3; ++i) {
+    f.translation_m[i] = CatmullRom(a.translation_m[i], b.translation_m[i], c.translation_m[i],
+                                    d.translation_m[i], t);
+  }
+  // The spline overshoots a little between keys; weights must stay in [0, 1].
+  for (int i = 0; i < motion::kNumWeights; ++i) {
+    f.weights[i] = static_cast<float>(std::clamp(
+        CatmullRom(a.weights[i], b.weights[i], c.weights[i], d.weights[i], t), 0.0, 1.0));
+  }
+  return f;
+}
+
+// Opens `path` with the requested fourcc, else MPEG-4 part 2 (always in FFmpeg).
+absl::StatusOr<std::string> OpenWriter(const std::string& path, double fps, cv::Size size,
+                                       cv::VideoWriter* writer) {
+  for (std::string c : {absl::GetFlag(FLAGS_fourcc), std::string("mp4v")}) {
+    if (c.size() != 4) return absl::InvalidArgumentError("--fourcc must have 4 characters");
+    try {
+      if (writer->open(path, cv::CAP_FFMPEG, cv::VideoWriter::fourcc(c[0], c[1], c[2], c[3]), fps,
+                       size, true)) {
+        return c;
+      }
+    } catch (const cv::Exception& e) {
+      std::cerr << "motion_eval: " << c << ": " << e.what() << "\n";
+    }
+  }
+  return absl::FailedPreconditionError(absl::StrCat("OpenCV cannot write ", path));
+}
+
+// Decodes the written clip and compares it with the frames given to the encoder: the mean
+// and worst PSNR (dB) say how lossy the encoding was. Also checks the frame count.
+absl::StatusOr<std::pair<double, double>> EncodedPsnr(const std::string& path,
+                                                      const std::vector<cv::Mat>& sent) {
+  cv::VideoCapture cap(path, cv::CAP_FFMPEG);
+  if (!cap.isOpened()) return absl::InternalError(absl::StrCat("cannot reopen ", path));
+  double sum = 0, worst = 1e9;
+  size_t n = 0;
+  cv::Mat frame;
+  while (cap.read(frame)) {
+    if (n >= sent.size()) break;
+    const double p = cv::PSNR(frame, sent[n]);
+    sum += p;
+    worst = std::min(worst, p);
+    ++n;
+  }
+  if (n != sent.size()) {
+    return absl::InternalError(absl::StrCat(path, " decodes to ", n, " frames, ", sent.size(), " were written"));
+  }
+  return std::make_pair(sum / n, worst);
+}
+
+absl::Status MakeClip() {
+  const std::string out_dir = absl::GetFlag(FLAGS_out_dir);
+  if (out_dir.empty()) return absl::InvalidArgumentError("make-clip needs --out_dir");
+  const int n = FramesFlag(100);
+  const double fps = absl::GetFlag(FLAGS_fps);
+  const int key_every = absl::GetFlag(FLAGS_key_every);
+  if (!(fps >= 5 && fps <= 120)) return absl::InvalidArgumentError("--fps must be in [5, 120]");
+  if (key_every < 2) return absl::InvalidArgumentError("--key_every must be >= 2");
+  TexturedHead head;
+  RETURN_IF_ERROR(head.Load(absl::GetFlag(FLAGS_texture)));
+
+  // Keyframes: the §7 sampler's sparse expressions and truncated-Gaussian poses, plus a few
+  // cm of head translation; one extra key before and two after for the spline.
+  const int segments = (n - 1) / key_every + 1;
   motion::RandomRigSetOptions so;
-  so.count = absl::GetFlag(FLAGS_frames);
+  so.count = segments + 3;
   so.seed = absl::GetFlag(FLAGS_seed);
   so.yaw_max_deg = absl::GetFlag(FLAGS_yaw_max_deg);
   so.yaw_sigma_deg = so.yaw_max_deg / 2;
   ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
-
-  render::Renderer renderer;
-  render::RenderMesh rm;
-  rm.uvs = mesh.uvs;
-  rm.triangles = mesh.triangles;
-  render::RenderOptions ro;
-  ro.background = Eigen::Vector3f(0.35f, 0.45f, 0.55f);
-  ro.ambient = 0.6f;
-  ro.diffuse = 0.4f;
-  fit::ExpressionFitOptions fo;
-  Eigen::Matrix3Xf posed;
-  int detected = 0;
-  double pose_err = 0, jaw_err = 0, rmse = 0, max_pose_err = 0;
-  const int jaw = static_cast<int>(rig::ArkitShape::kJawOpen);
-  for (const motion::RigSample& s : samples) {
-    motion::FrameSolve truth;
-    truth.pitch_deg = s.pitch_deg;
-    truth.yaw_deg = s.yaw_deg;
-    truth.roll_deg = s.roll_deg;
-    truth.translation_m = Eigen::Vector3d(0.0, 0.0, -0.6);
-    const render::Camera cam = render::Camera::FromFov(640, 480, fo.rigid.fov_x_deg, CameraFromPose(truth));
-    RETURN_IF_ERROR(rig::EvaluateRig(rig, s.weights, &posed));
-    rm.positions = posed;
-    render::RenderOutputs out;
-    RETURN_IF_ERROR(renderer.Render(rm, cam, &texture, nullptr, ro, {}, &out));
-    const cv::Mat frame = texture::Bgr8FromRgb(out.color);
-    face::FaceAnalyzer analyzer(model, tmpl);  // no track: every frame detected afresh
-    ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(frame, 0));
-    if (!fa.has_landmarks) continue;
-    ++detected;
-    ASSIGN_OR_RETURN(fit::ExpressionFit fit, fitter.Fit(fa.landmarks, 640, 480, fo));
-    motion::FrameSolve got;
-    PoseFromCamera(fit.pose.camera.cam_from_world, &got);
-    const double e = (std::abs(got.pitch_deg - truth.pitch_deg) + std::abs(got.yaw_deg - truth.yaw_deg) +
-                      std::abs(got.roll_deg - truth.roll_deg)) / 3;
-    pose_err += e;
-    max_pose_err = std::max(max_pose_err, e);
-    jaw_err += std::abs(fit.weights[jaw] - s.weights[jaw]);
-    rmse += std::sqrt((fit.weights - s.weights).squaredNorm() / s.weights.size());
+  std::mt19937_64 rng(so.seed + 1000);
+  std::uniform_real_distribution<double> shift(-0.02, 0.02), unit(0.0, 1.0);
+  const double jaw_fraction = absl::GetFlag(FLAGS_jaw_open_fraction);
+  if (!(jaw_fraction >= 0 && jaw_fraction <= 1)) {
+    return absl::InvalidArgumentError("--jaw_open_fraction must be in [0, 1]");
   }
-  if (detected == 0) return absl::FailedPreconditionError("dlib found no face in any synthetic frame");
-  nlohmann::json r = {{"solver", "landmarks"},
-                      {"frames", samples.size()},
-                      {"detected", detected},
-                      {"pose_mae_deg", pose_err / detected},
-                      {"pose_max_mean_abs_deg", max_pose_err},
-                      {"jaw_open_mae", jaw_err / detected},
-                      {"blendshape_rmse", rmse / detected},
-                      {"goals", {{"pose_mae_deg", 2.0}, {"jaw_open_mae", 0.05}}}};
+  const int jaw = static_cast<int>(rig::ArkitShape::kJawOpen);
+  std::vector<motion::FrameSolve> keys;
+  for (const motion::RigSample& s : samples) {
+    motion::FrameSolve k = FrameOfSample(s);
+    k.translation_m += Eigen::Vector3d(shift(rng), 0.5 * shift(rng), 1.5 * shift(rng));
+    if (unit(rng) < jaw_fraction) k.weights[jaw] = static_cast<float>(unit(rng));
+    keys.push_back(k);
+  }
+
+  motion::Performance truth;
+  truth.fps = fps;
+  truth.solver = "truth";
+  const std::string clip_path = out_dir + "/clip.mp4";
+  cv::VideoWriter writer;
+  ASSIGN_OR_RETURN(std::string fourcc,
+                   OpenWriter(clip_path, fps, cv::Size(kClipWidth, kClipHeight), &writer));
+  std::vector<cv::Mat> sent;
+  for (int i = 0; i < n; ++i) {
+    motion::FrameSolve f = Interpolate(keys, i / key_every, static_cast<double>(i % key_every) / key_every);
+    f.time_s = i / fps;
+    ASSIGN_OR_RETURN(cv::Mat bgr, head.Render(f, kClipWidth, kClipHeight));
+    writer.write(bgr);
+    sent.push_back(bgr);
+    truth.frames.push_back(f);
+    if ((i + 1) % 25 == 0) std::cerr << "make-clip: " << i + 1 << "/" << n << " frames\n";
+  }
+  writer.release();
+  ASSIGN_OR_RETURN(std::string truth_json, motion::WritePerformanceJson(truth));
+  RETURN_IF_ERROR(WriteFile(out_dir + "/truth.json", truth_json));
+  ASSIGN_OR_RETURN(auto psnr, EncodedPsnr(clip_path, sent));
+  std::cout << json{{"clip", clip_path},       {"truth", out_dir + "/truth.json"},
+                    {"frames", n},             {"fps", fps},
+                    {"fourcc", fourcc},        {"width", kClipWidth},
+                    {"height", kClipHeight},   {"encoded_psnr_mean_db", psnr.first},
+                    {"encoded_psnr_min_db", psnr.second}}
+                   .dump(1)
+            << "\n";
+  return absl::OkStatus();
+}
+
+json ComparisonJson(const motion::TruthComparison& c) {
+  return {{"frames", c.frames},
+          {"compared", c.compared},
+          {"lost", c.lost},
+          {"spurious", c.spurious},
+          {"pose_mae_deg", c.pose_mae_deg},
+          {"pose_max_deg", c.pose_max_deg},
+          {"pitch_mae_deg", c.pitch_mae_deg},
+          {"yaw_mae_deg", c.yaw_mae_deg},
+          {"roll_mae_deg", c.roll_mae_deg},
+          {"jaw_open_mae", c.jaw_open_mae},
+          {"truth_jaw_open_mean", c.truth_jaw_open_mean},
+          {"weights_rmse", c.weights_rmse},
+          {"max_time_offset_s", c.max_time_offset_s}};
+}
+
+json JitterJson(const motion::JitterStats& j) {
+  return {{"pairs", j.pairs},
+          {"weights_rms_change", j.weights_rms_change},
+          {"angle_change_deg", j.angle_change_deg},
+          {"translation_change_m", j.translation_change_m}};
+}
+
+absl::StatusOr<motion::Performance> ReadPerformance(const std::string& path) {
+  ASSIGN_OR_RETURN(std::string bytes, ReadFile(path));
+  absl::StatusOr<motion::Performance> p = motion::ReadPerformanceJson(bytes);
+  if (!p.ok()) return Annotate(p.status(), path);
+  return p;
+}
+
+absl::Status Compare() {
+  if (absl::GetFlag(FLAGS_solved).empty()) return absl::InvalidArgumentError("compare needs --solved");
+  ASSIGN_OR_RETURN(motion::Performance solved, ReadPerformance(absl::GetFlag(FLAGS_solved)));
+  json r = {{"solver", solved.solver}, {"frames", solved.frames.size()}};
+  motion::Performance smoothed = solved;
+  motion::TemporalFilterOptions fo;
+  fo.pose_sigma_frames = absl::GetFlag(FLAGS_pose_sigma_frames);
+  fo.weights_sigma_frames = absl::GetFlag(FLAGS_weights_sigma_frames);
+  const bool smooth = absl::GetFlag(FLAGS_smooth);
+  if (smooth) {
+    RETURN_IF_ERROR(motion::SmoothPerformance(&smoothed, fo));
+    r["smoothing"] = {{"pose_sigma_frames", fo.pose_sigma_frames},
+                      {"weights_sigma_frames", fo.weights_sigma_frames}};
+  }
+  ASSIGN_OR_RETURN(motion::JitterStats jitter, motion::Jitter(solved));
+  r["jitter"] = JitterJson(jitter);
+  if (smooth) {
+    ASSIGN_OR_RETURN(motion::JitterStats js, motion::Jitter(smoothed));
+    r["smoothed_jitter"] = JitterJson(js);
+  }
+  if (!absl::GetFlag(FLAGS_truth).empty()) {
+    ASSIGN_OR_RETURN(motion::Performance truth, ReadPerformance(absl::GetFlag(FLAGS_truth)));
+    ASSIGN_OR_RETURN(motion::TruthComparison c, motion::CompareToTruth(truth, solved));
+    r["truth"] = ComparisonJson(c);
+    ASSIGN_OR_RETURN(motion::JitterStats jt, motion::Jitter(truth));
+    r["truth_jitter"] = JitterJson(jt);  // the motion itself: the floor for a moving clip
+    if (smooth) {
+      ASSIGN_OR_RETURN(motion::TruthComparison cs, motion::CompareToTruth(truth, smoothed));
+      r["smoothed_truth"] = ComparisonJson(cs);
+    }
+  }
   std::cout << r.dump(1) << "\n";
   return absl::OkStatus();
+}
+
+absl::Status StillClip() {
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (out.empty()) return absl::InvalidArgumentError("still-clip needs --out");
+  cv::Mat still;
+  if (!absl::GetFlag(FLAGS_image).empty()) {
+    still = cv::imread(absl::GetFlag(FLAGS_image), cv::IMREAD_COLOR);
+    if (still.empty()) return absl::InvalidArgumentError("--image: cannot read " + absl::GetFlag(FLAGS_image));
+  } else if (!absl::GetFlag(FLAGS_video).empty()) {
+    cv::VideoCapture cap(absl::GetFlag(FLAGS_video), cv::CAP_FFMPEG);
+    if (!cap.isOpened()) return absl::InvalidArgumentError("--video: cannot open " + absl::GetFlag(FLAGS_video));
+    for (int i = 0; i <= absl::GetFlag(FLAGS_frame_index); ++i) {
+      if (!cap.read(still)) {
+        return absl::InvalidArgumentError(absl::StrCat("--video has fewer than ",
+                                                       absl::GetFlag(FLAGS_frame_index) + 1, " frames"));
+      }
+    }
+  } else {
+    return absl::InvalidArgumentError("still-clip needs --image or --video");
+  }
+  // Even sizes: H.264 with 4:2:0 chroma needs them.
+  still = still(cv::Rect(0, 0, still.cols & ~1, still.rows & ~1)).clone();
+  const int n = FramesFlag(50);
+  const double noise = absl::GetFlag(FLAGS_noise_sigma), shake = absl::GetFlag(FLAGS_shake_px);
+  if (noise < 0 || shake < 0 || shake > 5) {
+    return absl::InvalidArgumentError("--noise_sigma must be >= 0 and --shake_px in [0, 5]");
+  }
+  cv::VideoWriter writer;
+  ASSIGN_OR_RETURN(std::string fourcc, OpenWriter(out, absl::GetFlag(FLAGS_fps), still.size(), &writer));
+  cv::RNG rng(absl::GetFlag(FLAGS_seed));
+  std::vector<cv::Mat> sent;
+  for (int i = 0; i < n; ++i) {
+    cv::Mat f;
+    still.convertTo(f, CV_32FC3);
+    if (shake > 0) {
+      const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, rng.uniform(-shake, shake), 0, 1,
+                             rng.uniform(-shake, shake));
+      cv::warpAffine(f, f, shift, f.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    }
+    cv::Mat gauss(f.size(), CV_32FC3);
+    rng.fill(gauss, cv::RNG::NORMAL, 0.0, noise);
+    f += gauss;
+    cv::Mat bgr;
+    f.convertTo(bgr, CV_8UC3);  // rounds and saturates
+    writer.write(bgr);
+    sent.push_back(bgr);
+  }
+  writer.release();
+  ASSIGN_OR_RETURN(auto psnr, EncodedPsnr(out, sent));
+  std::cout << json{{"clip", out}, {"frames", n}, {"fourcc", fourcc}, {"width", still.cols},
+                    {"height", still.rows}, {"noise_sigma", noise}, {"shake_px", shake},
+                    {"encoded_psnr_mean_db", psnr.first}}
+                   .dump(1)
+            << "\n";
+  return absl::OkStatus();
+}
+
+// In-process: render each random sample, detect afresh (no tracking), fit landmarks.
+absl::Status Direct() {
+  TexturedHead head;
+  RETURN_IF_ERROR(head.Load(absl::GetFlag(FLAGS_texture)));
+  ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
+  ASSIGN_OR_RETURN(motion::LandmarkReprojector reprojector,
+                   motion::LandmarkReprojector::Create(head.mesh, head.rig));
+  ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
+  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
+
+  motion::RandomRigSetOptions so;
+  so.count = FramesFlag(60);
+  so.seed = absl::GetFlag(FLAGS_seed);
+  so.yaw_max_deg = absl::GetFlag(FLAGS_yaw_max_deg);
+  so.yaw_sigma_deg = so.yaw_max_deg / 2;
+  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
+  const fit::ExpressionFitOptions fo;
+  motion::Performance truth, solved;
+  truth.fps = solved.fps = 25;
+  double truth_reproj = 0, solve_reproj = 0;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    motion::FrameSolve t = FrameOfSample(samples[i]);
+    t.time_s = i / truth.fps;
+    motion::FrameSolve got;
+    got.time_s = t.time_s;
+    ASSIGN_OR_RETURN(cv::Mat frame, head.Render(t, kClipWidth, kClipHeight));
+    face::FaceAnalyzer analyzer(model, tmpl);  // no track: every frame detected afresh
+    ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(frame, 0));
+    if (fa.has_landmarks) {
+      ASSIGN_OR_RETURN(fit::ExpressionFit fit, fitter.Fit(fa.landmarks, kClipWidth, kClipHeight, fo));
+      got.face_found = true;
+      PoseFromCamera(fit.pose.camera.cam_from_world, &got);
+      RETURN_IF_ERROR(motion::SetWeights(fit.weights, &got));
+      // Detector vs the true head (the floor any landmark solve sits on) and vs the solve.
+      ASSIGN_OR_RETURN(auto rt, reprojector.Evaluate(t, kClipWidth, kClipHeight, fo.rigid.fov_x_deg, fa.landmarks));
+      ASSIGN_OR_RETURN(auto rs, reprojector.Evaluate(got, kClipWidth, kClipHeight, fo.rigid.fov_x_deg, fa.landmarks));
+      truth_reproj += rt.rms_iod;
+      solve_reproj += rs.rms_iod;
+    }
+    truth.frames.push_back(t);
+    solved.frames.push_back(got);
+  }
+  ASSIGN_OR_RETURN(motion::TruthComparison c, motion::CompareToTruth(truth, solved));
+  if (c.compared == 0) return absl::FailedPreconditionError("dlib found no face in any synthetic frame");
+  json r = {{"solver", "landmarks"},
+            {"frames", samples.size()},
+            {"detected", c.compared},
+            {"pose_mae_deg", c.pose_mae_deg},
+            {"pose_max_mean_abs_deg", c.pose_max_deg},
+            {"jaw_open_mae", c.jaw_open_mae},
+            {"blendshape_rmse", c.weights_rmse},
+            {"reprojection_rms_iod_truth", truth_reproj / c.compared},
+            {"reprojection_rms_iod_solve", solve_reproj / c.compared},
+            {"goals", {{"pose_mae_deg", 2.0}, {"jaw_open_mae", 0.05}}}};
+  std::cout << r.dump(1) << "\n";
+  return absl::OkStatus();
+}
+
+constexpr char kUsage[] =
+    "usage: motion_eval make-clip|compare|still-clip|direct [flags] (see --help)";
+
+absl::Status Run(const std::vector<char*>& args) {
+  if (args.size() != 2) return absl::InvalidArgumentError(kUsage);
+  const std::string cmd = args[1];
+  if (cmd == "make-clip") return MakeClip();
+  if (cmd == "compare") return Compare();
+  if (cmd == "still-clip") return StillClip();
+  if (cmd == "direct") return Direct();
+  return absl::InvalidArgumentError(absl::StrCat("unknown sub-command '", cmd, "'; ", kUsage));
 }
 
 }  // namespace
 }  // namespace avatar
 
 int main(int argc, char** argv) {
-  absl::ParseCommandLine(argc, argv);
-  absl::Status st = avatar::Run();
+  const std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  const absl::Status st = avatar::Run(args);
   if (!st.ok()) {
     std::cerr << st << "\n";
-    return 1;
+    return st.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
   }
   return 0;
 }

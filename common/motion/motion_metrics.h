@@ -1,0 +1,105 @@
+// Accuracy and stability numbers for a motion capture (issue #7 evaluation): a solved
+// Performance against a synthetic ground truth, frame-to-frame jitter of one Performance, and
+// the reprojection error of a solve against detected 68-point landmarks.
+#ifndef AVATAR_COMMON_MOTION_MOTION_METRICS_H_
+#define AVATAR_COMMON_MOTION_MOTION_METRICS_H_
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/fit/rigid_fit.h"
+#include "common/head/head_mesh.h"
+#include "common/head/landmarks68.h"
+#include "common/motion/performance.h"
+#include "common/rig/rig.h"
+
+namespace avatar::motion {
+
+struct TruthComparison {
+  int frames = 0;    // frames in each performance (they must match)
+  int compared = 0;  // frames where both have a face; every mean below is over these
+  int lost = 0;      // truth has a face, the solve has none
+  int spurious = 0;  // the solve has a face where the truth has none
+  // Pose: per frame e = (|d pitch| + |d yaw| + |d roll|) / 3 in degrees; mean and max of e,
+  // and the per-angle means.
+  double pose_mae_deg = 0;
+  double pose_max_deg = 0;
+  double pitch_mae_deg = 0, yaw_mae_deg = 0, roll_mae_deg = 0;
+  double jaw_open_mae = 0;  // mean |d jawOpen| (weight units, [0, 1])
+  // Mean truth jawOpen: the jaw_open_mae of a solver that always answers 0 (context for it).
+  double truth_jaw_open_mean = 0;
+  // Mean over frames of the RMS over the 52 weights of the difference.
+  double weights_rmse = 0;
+  // Largest |time_s difference| between matched frames (seconds): a sanity check that the
+  // frames of the solve are the frames of the truth.
+  double max_time_offset_s = 0;
+};
+
+// Compares frame i of `solved` with frame i of `truth`. INVALID_ARGUMENT when the frame
+// counts differ, when a performance fails Validate(), or when matched frames are more than
+// half a frame period (of truth.fps) apart in time (the clip was resampled or trimmed).
+absl::StatusOr<TruthComparison> CompareToTruth(const Performance& truth,
+                                               const Performance& solved);
+
+struct JitterStats {
+  int pairs = 0;  // consecutive frame pairs (i, i+1) that both have a face
+  // Mean over pairs of the RMS over the 52 weights of w(i+1) - w(i).
+  double weights_rms_change = 0;
+  // Mean over pairs of (|d pitch| + |d yaw| + |d roll|) / 3, degrees.
+  double angle_change_deg = 0;
+  // Mean over pairs of |d translation_m| (metres).
+  double translation_change_m = 0;
+};
+
+// Frame-to-frame change of one performance. On a still-face clip every change is jitter.
+// Zero pairs (all zeros) when no two consecutive frames have a face. INVALID_ARGUMENT when
+// the performance fails Validate().
+absl::StatusOr<JitterStats> Jitter(const Performance& performance);
+
+// cam_from_head of a performance pose for a frontal camera (x right, y down, looking down
+// +Z): diag(1, -1, -1) * parent_from_head. Same as services/motion CameraFromPose, which the
+// solve stage inverts with PoseFromCamera; repeated here so this library needs no service.
+Eigen::Isometry3d CamFromHeadOfPose(const FrameSolve& frame);
+
+struct LandmarkReprojectionResult {
+  double rms_px = 0;   // RMS over the used landmarks of |detected - projected| (pixels)
+  double rms_iod = 0;  // rms_px / inter-ocular distance of the detected landmarks (36-45)
+};
+
+// Builds the rig's jaw contour rows once, so a whole clip can be scored cheaply.
+class LandmarkReprojector {
+ public:
+  // INVALID_ARGUMENT if the rig does not match the mesh or the mesh has no MediaPipe
+  // vertices. mesh and rig must outlive the reprojector.
+  static absl::StatusOr<LandmarkReprojector> Create(const head::HeadMesh& mesh,
+                                                    const rig::Rig& rig);
+
+  // Poses S(w) of the frame, projects the fitter's 68 markers (jaw picked on the silhouette
+  // for this pose, fit::PickMarkers) through Camera::FromFov(width, height, fov_x_deg,
+  // CamFromHeadOfPose(frame)) and compares with `detected_px`. `landmarks`: the dlib indices
+  // used (default all 68, as fit::ExpressionFitOptions). INVALID_ARGUMENT for a frame
+  // without a face, bad landmarks/size/fov/indices, or a marker behind the camera.
+  absl::StatusOr<LandmarkReprojectionResult> Evaluate(
+      const FrameSolve& frame, int width, int height, double fov_x_deg,
+      const fit::Landmarks68& detected_px,
+      const std::vector<int>& landmarks = fit::AllLandmarks()) const;
+
+ private:
+  LandmarkReprojector(const head::HeadMesh& mesh, const rig::Rig& rig) : mesh_(&mesh), rig_(&rig) {}
+  const head::HeadMesh* mesh_;
+  const rig::Rig* rig_;
+  head::JawContourRows jaw_rows_;
+};
+
+// One-shot form of LandmarkReprojector (builds the jaw rows per call).
+absl::StatusOr<LandmarkReprojectionResult> LandmarkReprojection(
+    const head::HeadMesh& mesh, const rig::Rig& rig, const FrameSolve& frame, int width,
+    int height, double fov_x_deg, const fit::Landmarks68& detected_px);
+
+}  // namespace avatar::motion
+
+#endif  // AVATAR_COMMON_MOTION_MOTION_METRICS_H_

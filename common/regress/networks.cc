@@ -1,0 +1,219 @@
+#include "common/regress/networks.h"
+
+#include <mutex>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+
+namespace avatar::regress {
+namespace {
+
+constexpr char kFormat[] = "avatar.regress.model.v1";
+
+std::vector<int64_t> ToInt64(const std::vector<int>& v) { return {v.begin(), v.end()}; }
+
+// Stored option fields, by archive key. Widths are int lists, the rest scalars.
+struct WidthField {
+  const char* key;
+  std::vector<int> RegressorOptions::*field;
+};
+constexpr WidthField kWidthFields[] = {
+    {"options/pose_hidden", &RegressorOptions::pose_hidden},
+    {"options/jaw_hidden", &RegressorOptions::jaw_hidden},
+    {"options/expression_hidden", &RegressorOptions::expression_hidden},
+    {"options/landmark_hidden", &RegressorOptions::landmark_hidden}};
+struct DoubleField {
+  const char* key;
+  double RegressorOptions::*field;
+};
+constexpr DoubleField kDoubleFields[] = {
+    {"options/leaky_slope", &RegressorOptions::leaky_slope},
+    {"options/pitch_range_deg", &RegressorOptions::pitch_range_deg},
+    {"options/yaw_range_deg", &RegressorOptions::yaw_range_deg},
+    {"options/roll_range_deg", &RegressorOptions::roll_range_deg},
+    {"options/learning_rate", &RegressorOptions::learning_rate},
+    {"options/stage3_learning_rate_scale", &RegressorOptions::stage3_learning_rate_scale},
+    {"options/landmark_delta", &RegressorOptions::landmark_delta},
+    {"options/real_landmark_weight", &RegressorOptions::real_landmark_weight}};
+struct IntField {
+  const char* key;
+  int RegressorOptions::*field;
+};
+constexpr IntField kIntFields[] = {{"options/stage1_steps", &RegressorOptions::stage1_steps},
+                                   {"options/stage2_steps", &RegressorOptions::stage2_steps},
+                                   {"options/stage3_steps", &RegressorOptions::stage3_steps},
+                                   {"options/batch_size", &RegressorOptions::batch_size},
+                                   {"options/num_threads", &RegressorOptions::num_threads}};
+
+absl::Status NotARegressor(absl::string_view why) {
+  return absl::InvalidArgumentError(absl::StrCat("not a regressor model: ", why));
+}
+
+}  // namespace
+
+const std::array<int, kExpressionDim>& ExpressionControls() {
+  static const std::array<int, kExpressionDim> kIndices = [] {
+    std::array<int, kExpressionDim> out{};
+    int n = 0;
+    for (int c = 0; c < kNumControls; ++c) {
+      bool is_jaw = false;
+      for (int j : JawControls()) is_jaw |= (j == c);
+      if (!is_jaw) out[n++] = c;
+    }
+    return out;
+  }();
+  return kIndices;
+}
+
+MlpImpl::MlpImpl(int in, const std::vector<int>& hidden, int out, double leaky_slope)
+    : leaky_slope_(leaky_slope) {
+  int c_in = in;
+  for (size_t i = 0; i <= hidden.size(); ++i) {
+    const int c_out = i < hidden.size() ? hidden[i] : out;
+    layers_.push_back(
+        register_module(absl::StrCat("fc", i), torch::nn::Linear(c_in, c_out)));
+    c_in = c_out;
+  }
+}
+
+torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
+  torch::Tensor h = x;
+  for (size_t i = 0; i + 1 < layers_.size(); ++i) {
+    h = torch::leaky_relu(layers_[i]->forward(h), leaky_slope_);
+  }
+  return torch::sigmoid(layers_.back()->forward(h));
+}
+
+Networks::Networks(const RegressorOptions& o, int dim)
+    : options(o),
+      embedding_dim(dim),
+      pose(dim, o.pose_hidden, kPoseDim, o.leaky_slope),
+      jaw(dim + kPoseDim, o.jaw_hidden, kJawDim, o.leaky_slope),
+      expression(dim + kPoseDim + kJawDim, o.expression_hidden, kExpressionDim, o.leaky_slope),
+      landmark(kPoseDim + kJawDim + kExpressionDim, o.landmark_hidden, kLandmarkDim,
+               o.leaky_slope),
+      embedding_mean(torch::zeros({dim})),
+      embedding_std(torch::ones({dim})) {}
+
+torch::Tensor Networks::Standardize(const torch::Tensor& e) const {
+  return (e - embedding_mean) / embedding_std;
+}
+
+std::vector<torch::Tensor> Networks::PoseJawExpressionParameters() const {
+  std::vector<torch::Tensor> p = pose->parameters();
+  for (const auto& t : jaw->parameters()) p.push_back(t);
+  for (const auto& t : expression->parameters()) p.push_back(t);
+  return p;
+}
+
+void Networks::Save(torch::serialize::OutputArchive& archive) const {
+  archive.write("format", c10::IValue(std::string(kFormat)));
+  archive.write("embedding_dim", c10::IValue(static_cast<int64_t>(embedding_dim)));
+  for (const WidthField& f : kWidthFields) {
+    archive.write(f.key, c10::IValue(ToInt64(options.*f.field)));
+  }
+  for (const DoubleField& f : kDoubleFields) archive.write(f.key, c10::IValue(options.*f.field));
+  for (const IntField& f : kIntFields) {
+    archive.write(f.key, c10::IValue(static_cast<int64_t>(options.*f.field)));
+  }
+  archive.write("options/seed", c10::IValue(static_cast<int64_t>(options.seed)));
+  archive.write("embedding_mean", embedding_mean, /*is_buffer=*/true);
+  archive.write("embedding_std", embedding_std, /*is_buffer=*/true);
+  const std::pair<const char*, const torch::nn::Module*> modules[] = {
+      {"P", pose.get()}, {"J", jaw.get()}, {"W", expression.get()}, {"L", landmark.get()}};
+  for (const auto& [key, module] : modules) {
+    torch::serialize::OutputArchive sub;
+    module->save(sub);
+    archive.write(key, sub);
+  }
+}
+
+absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputArchive& archive) {
+  c10::IValue v;
+  if (!archive.try_read("format", v) || !v.isString() || v.toStringRef() != kFormat) {
+    return NotARegressor(absl::StrCat("no '", kFormat, "' format tag"));
+  }
+  if (!archive.try_read("embedding_dim", v) || !v.isInt() || v.toInt() < 1) {
+    return NotARegressor("missing or bad embedding_dim");
+  }
+  const int dim = static_cast<int>(v.toInt());
+  RegressorOptions o;
+  for (const WidthField& f : kWidthFields) {
+    if (!archive.try_read(f.key, v) || !v.isIntList()) return NotARegressor(f.key);
+    const std::vector<int64_t> widths = v.toIntVector();
+    (o.*f.field).assign(widths.begin(), widths.end());
+  }
+  for (const DoubleField& f : kDoubleFields) {
+    if (!archive.try_read(f.key, v) || !v.isDouble()) return NotARegressor(f.key);
+    o.*f.field = v.toDouble();
+  }
+  for (const IntField& f : kIntFields) {
+    if (!archive.try_read(f.key, v) || !v.isInt()) return NotARegressor(f.key);
+    o.*f.field = static_cast<int>(v.toInt());
+  }
+  if (!archive.try_read("options/seed", v) || !v.isInt()) return NotARegressor("options/seed");
+  o.seed = static_cast<uint64_t>(v.toInt());
+  if (absl::Status s = o.Validate(); !s.ok()) {
+    return NotARegressor(absl::StrCat("bad stored options: ", s.message()));
+  }
+  auto nets = std::make_unique<Networks>(o, dim);
+  torch::Tensor mean, std;
+  if (!archive.try_read("embedding_mean", mean, true) ||
+      !archive.try_read("embedding_std", std, true) || mean.numel() != dim ||
+      std.numel() != dim) {
+    return NotARegressor("missing or bad embedding statistics");
+  }
+  nets->embedding_mean = mean.to(torch::kFloat).reshape({dim}).contiguous();
+  nets->embedding_std = std.to(torch::kFloat).reshape({dim}).contiguous();
+  const std::pair<const char*, torch::nn::Module*> modules[] = {{"P", nets->pose.get()},
+                                                                {"J", nets->jaw.get()},
+                                                                {"W", nets->expression.get()},
+                                                                {"L", nets->landmark.get()}};
+  for (const auto& [key, module] : modules) {
+    torch::serialize::InputArchive sub;
+    if (!archive.try_read(key, sub)) return NotARegressor(absl::StrCat("no network ", key));
+    // Module::load copies tensors without checking shapes: check them here.
+    std::vector<std::vector<int64_t>> shapes;
+    for (const auto& p : module->parameters()) shapes.push_back(p.sizes().vec());
+    module->load(sub);
+    const std::vector<torch::Tensor> loaded = module->parameters();
+    for (size_t i = 0; i < loaded.size(); ++i) {
+      if (loaded[i].sizes().vec() != shapes[i]) {
+        return NotARegressor(absl::StrCat("network ", key, " has weights of the wrong shape"));
+      }
+    }
+  }
+  nets->pose->eval();
+  nets->jaw->eval();
+  nets->expression->eval();
+  nets->landmark->eval();
+  return nets;
+}
+
+std::string ArchiveToBytes(torch::serialize::OutputArchive& archive) {
+  std::string bytes;
+  archive.save_to([&bytes](const void* data, size_t size) -> size_t {
+    bytes.append(static_cast<const char*>(data), size);
+    return size;
+  });
+  return bytes;
+}
+
+absl::Status TorchCall(const char* context, const std::function<void()>& fn) {
+  try {
+    fn();
+    return absl::OkStatus();
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat(context, ": libtorch: ", e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat(context, ": ", e.what()));
+  }
+}
+
+void SetTorchThreads(int num_threads) {
+  int n = num_threads > 0 ? num_threads : static_cast<int>(std::thread::hardware_concurrency());
+  if (n < 1) n = 1;
+  if (at::get_num_threads() != n) at::set_num_threads(n);
+}
+
+}  // namespace avatar::regress

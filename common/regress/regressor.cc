@@ -1,0 +1,277 @@
+// Regressor: input checks, normalisation, (de)serialisation and batched inference around the
+// networks of networks.h and the stages of train.h.
+#include "common/regress/regressor.h"
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+
+#include "absl/strings/str_cat.h"
+#include "common/regress/networks.h"
+#include "common/regress/train.h"
+#include "common/util/status_macros.h"
+
+namespace avatar::regress {
+namespace {
+
+constexpr int64_t kPredictChunk = 4096;  // rows per forward pass in Predict
+// Standard deviations are floored at this fraction of their mean so a dimension that is
+// (nearly) constant on the synthetic set does not blow up real embeddings that vary in it.
+constexpr double kStdFloorFraction = 1e-2;
+
+// Module constructors draw initial weights from torch's global generator: serialise
+// seeding + construction so concurrent trainings stay reproducible.
+std::mutex& InitMutex() {
+  static std::mutex m;
+  return m;
+}
+
+absl::Status Bad(absl::string_view what) {
+  return absl::InvalidArgumentError(absl::StrCat("regressor training data: ", what));
+}
+
+absl::Status CheckAngle(double deg, const char* name, size_t i) {
+  if (!std::isfinite(deg)) {
+    return Bad(absl::StrCat("synthetic[", i, "].", name, " is not finite"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckInputs(const Embeddings& se, const std::vector<SyntheticExample>& syn,
+                         const Embeddings& re, const std::vector<RealExample>& real) {
+  if (se.rows() != static_cast<Eigen::Index>(syn.size())) {
+    return Bad(absl::StrCat("synthetic_embeddings has ", se.rows(), " rows but there are ",
+                            syn.size(), " synthetic examples"));
+  }
+  if (syn.size() < 2) return Bad(absl::StrCat("need >= 2 synthetic examples, got ", syn.size()));
+  if (se.cols() < 1) return Bad("synthetic_embeddings has no columns");
+  if (re.rows() != static_cast<Eigen::Index>(real.size())) {
+    return Bad(absl::StrCat("real_embeddings has ", re.rows(), " rows but there are ",
+                            real.size(), " real examples"));
+  }
+  if (!real.empty() && re.cols() != se.cols()) {
+    return Bad(absl::StrCat("real_embeddings has ", re.cols(),
+                            " columns, synthetic_embeddings has ", se.cols()));
+  }
+  if (!se.allFinite()) return Bad("synthetic_embeddings contains NaN or infinite values");
+  if (!real.empty() && !re.allFinite()) {
+    return Bad("real_embeddings contains NaN or infinite values");
+  }
+  for (size_t i = 0; i < syn.size(); ++i) {
+    const SyntheticExample& s = syn[i];
+    RETURN_IF_ERROR(CheckAngle(s.pitch_deg, "pitch_deg", i));
+    RETURN_IF_ERROR(CheckAngle(s.yaw_deg, "yaw_deg", i));
+    RETURN_IF_ERROR(CheckAngle(s.roll_deg, "roll_deg", i));
+    if (s.weights.size() != kNumControls) {
+      return Bad(absl::StrCat("synthetic[", i, "].weights has ", s.weights.size(),
+                              " entries, expected ", kNumControls));
+    }
+    if (!s.weights.allFinite() || s.weights.minCoeff() < 0 || s.weights.maxCoeff() > 1) {
+      return Bad(absl::StrCat("synthetic[", i, "].weights must be finite and in [0, 1]"));
+    }
+    if (!s.landmarks.allFinite()) {
+      return Bad(absl::StrCat("synthetic[", i, "].landmarks contains NaN or infinite values"));
+    }
+  }
+  for (size_t i = 0; i < real.size(); ++i) {
+    if (!real[i].landmarks.allFinite()) {
+      return Bad(absl::StrCat("real[", i, "].landmarks contains NaN or infinite values"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+torch::Tensor EmbeddingTensor(const Embeddings& e) {
+  return torch::from_blob(const_cast<float*>(e.data()), {e.rows(), e.cols()}, torch::kFloat)
+      .clone();
+}
+
+torch::Tensor LandmarkTensor(const std::vector<const NormalizedLandmarks*>& m) {
+  torch::Tensor t = torch::empty({static_cast<int64_t>(m.size()), kLandmarkDim});
+  float* out = t.data_ptr<float>();
+  for (size_t i = 0; i < m.size(); ++i) {
+    std::copy(m[i]->data(), m[i]->data() + kLandmarkDim, out + i * kLandmarkDim);
+  }
+  return t;
+}
+
+// deg in [-range, range] -> [0, 1], clamped (a rare rig sample seen from an odd crop may
+// exceed the range; failing the whole training for it would be worse than clamping).
+double ToUnit(double deg, double range_deg, bool* clamped) {
+  const double u = 0.5 * (deg / range_deg + 1.0);
+  if (u < 0 || u > 1) *clamped = true;
+  return std::clamp(u, 0.0, 1.0);
+}
+double FromUnit(float u, double range_deg) { return (2.0 * u - 1.0) * range_deg; }
+
+}  // namespace
+
+struct Regressor::Impl {
+  std::unique_ptr<Networks> nets;
+  TrainingReport report;
+  int num_threads = 0;
+};
+
+Regressor::Regressor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Regressor::~Regressor() = default;
+
+absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
+    const Embeddings& synthetic_embeddings, const std::vector<SyntheticExample>& synthetic,
+    const Embeddings& real_embeddings, const std::vector<RealExample>& real,
+    const RegressorOptions& options, const CancelToken* cancel, const ProgressFn& progress) {
+  RETURN_IF_ERROR(options.Validate());
+  RETURN_IF_ERROR(
+      CheckInputs(synthetic_embeddings, synthetic, real_embeddings, real));
+  auto impl = std::make_unique<Impl>();
+  impl->num_threads = options.num_threads;
+  absl::StatusOr<TrainingReport> report = absl::InternalError("not run");
+  int clamped_poses = 0;
+  RETURN_IF_ERROR(TorchCall("regressor training", [&] {
+    SetTorchThreads(options.num_threads);
+    const int dim = static_cast<int>(synthetic_embeddings.cols());
+    {
+      std::lock_guard<std::mutex> lock(InitMutex());
+      torch::manual_seed(options.seed);
+      impl->nets = std::make_unique<Networks>(options, dim);
+    }
+    Networks& nets = *impl->nets;
+    const torch::Tensor se = EmbeddingTensor(synthetic_embeddings);
+    nets.embedding_mean = se.mean(0);
+    const torch::Tensor sd = se.std(0, /*unbiased=*/false);
+    const double floor = std::max(1e-8, kStdFloorFraction * sd.mean().item<double>());
+    nets.embedding_std = sd.clamp_min(floor);
+
+    TrainingTensors d;
+    d.synthetic_e = nets.Standardize(se);
+    const int64_t n = static_cast<int64_t>(synthetic.size());
+    d.pose = torch::empty({n, kPoseDim});
+    d.jaw = torch::empty({n, kJawDim});
+    d.expression = torch::empty({n, kExpressionDim});
+    std::vector<const NormalizedLandmarks*> m;
+    for (int64_t i = 0; i < n; ++i) {
+      const SyntheticExample& s = synthetic[i];
+      float* p = d.pose.data_ptr<float>() + i * kPoseDim;
+      bool clamped = false;
+      p[0] = ToUnit(s.pitch_deg, options.pitch_range_deg, &clamped);
+      p[1] = ToUnit(s.yaw_deg, options.yaw_range_deg, &clamped);
+      p[2] = ToUnit(s.roll_deg, options.roll_range_deg, &clamped);
+      clamped_poses += clamped ? 1 : 0;
+      for (int k = 0; k < kJawDim; ++k) {
+        d.jaw.data_ptr<float>()[i * kJawDim + k] = s.weights[JawControls()[k]];
+      }
+      for (int k = 0; k < kExpressionDim; ++k) {
+        d.expression.data_ptr<float>()[i * kExpressionDim + k] =
+            s.weights[ExpressionControls()[k]];
+      }
+      m.push_back(&s.landmarks);
+    }
+    d.synthetic_m = LandmarkTensor(m);
+    m.clear();
+    for (const RealExample& r : real) m.push_back(&r.landmarks);
+    d.real_m = LandmarkTensor(m);
+    d.real_e = real.empty() ? torch::empty({0, dim})
+                            : nets.Standardize(EmbeddingTensor(real_embeddings));
+    report = RunStages(nets, d, cancel, progress);
+    for (auto& p : nets.landmark->parameters()) p.requires_grad_(false);
+    for (auto& p : nets.PoseJawExpressionParameters()) p.requires_grad_(false);
+  }));
+  if (!report.ok()) return report.status();
+  impl->report = *report;
+  impl->report.synthetic_poses_clamped = clamped_poses;
+  return std::unique_ptr<Regressor>(new Regressor(std::move(impl)));
+}
+
+absl::StatusOr<std::unique_ptr<Regressor>> Regressor::FromBytes(const std::string& bytes,
+                                                                int num_threads) {
+  if (num_threads < 0) return absl::InvalidArgumentError("num_threads must be >= 0");
+  torch::serialize::InputArchive ar;
+  try {
+    ar.load_from(bytes.data(), bytes.size());
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "regressor model (", bytes.size(), " bytes) is not a torch archive: ", e.what()));
+  }
+  auto impl = std::make_unique<Impl>();
+  impl->num_threads = num_threads;
+  absl::Status loaded = absl::OkStatus();
+  absl::Status call = TorchCall("loading the regressor", [&] {
+    SetTorchThreads(num_threads);
+    absl::StatusOr<std::unique_ptr<Networks>> nets = LoadNetworks(ar);
+    if (!nets.ok()) {
+      loaded = nets.status();
+      return;
+    }
+    impl->nets = *std::move(nets);
+    impl->nets->options.num_threads = num_threads;
+    for (auto& p : impl->nets->landmark->parameters()) p.requires_grad_(false);
+    for (auto& p : impl->nets->PoseJawExpressionParameters()) p.requires_grad_(false);
+  });
+  RETURN_IF_ERROR(loaded);
+  // A torch archive of another shape surfaces here as a torch exception: still bad bytes.
+  if (!call.ok()) return absl::InvalidArgumentError(call.message());
+  return std::unique_ptr<Regressor>(new Regressor(std::move(impl)));
+}
+
+absl::StatusOr<std::string> Regressor::ToBytes() const {
+  std::string bytes;
+  RETURN_IF_ERROR(TorchCall("saving the regressor", [&] {
+    torch::serialize::OutputArchive ar;
+    impl_->nets->Save(ar);
+    bytes = ArchiveToBytes(ar);
+  }));
+  return bytes;
+}
+
+int Regressor::embedding_dim() const { return impl_->nets->embedding_dim; }
+const RegressorOptions& Regressor::options() const { return impl_->nets->options; }
+const TrainingReport& Regressor::report() const { return impl_->report; }
+
+absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& embeddings) const {
+  Networks& nets = *impl_->nets;
+  if (embeddings.cols() != nets.embedding_dim) {
+    return absl::InvalidArgumentError(absl::StrCat("embeddings have ", embeddings.cols(),
+                                                   " columns, the regressor's embedding_dim is ",
+                                                   nets.embedding_dim));
+  }
+  if (!embeddings.allFinite()) {
+    return absl::InvalidArgumentError("embeddings contain NaN or infinite values");
+  }
+  std::vector<Prediction> out(static_cast<size_t>(embeddings.rows()));
+  const RegressorOptions& o = nets.options;
+  RETURN_IF_ERROR(TorchCall("regressor inference", [&] {
+    SetTorchThreads(impl_->num_threads);
+    // No autograd bookkeeping at all (cheaper than NoGradGuard per op); the modules are only
+    // read, so concurrent calls share them safely.
+    c10::InferenceMode inference;
+    const int64_t rows = embeddings.rows(), dim = embeddings.cols();
+    for (int64_t b = 0; b < rows; b += kPredictChunk) {
+      const int64_t n = std::min(kPredictChunk, rows - b);
+      const torch::Tensor e = nets.Standardize(torch::from_blob(
+          const_cast<float*>(embeddings.data() + b * dim), {n, dim}, torch::kFloat));
+      const torch::Tensor p = nets.Pose(e);
+      const torch::Tensor j = nets.Jaw(e, p);
+      const torch::Tensor w = nets.Expression(e, p, j);
+      const torch::Tensor l = nets.Landmarks(p, j, w).contiguous();
+      const torch::Tensor pc = p.contiguous(), jc = j.contiguous(), wc = w.contiguous();
+      const float* pp = pc.data_ptr<float>();
+      const float* jp = jc.data_ptr<float>();
+      const float* wp = wc.data_ptr<float>();
+      const float* lp = l.data_ptr<float>();
+      for (int64_t i = 0; i < n; ++i) {
+        Prediction& r = out[b + i];
+        r.pitch_deg = FromUnit(pp[i * kPoseDim + 0], o.pitch_range_deg);
+        r.yaw_deg = FromUnit(pp[i * kPoseDim + 1], o.yaw_range_deg);
+        r.roll_deg = FromUnit(pp[i * kPoseDim + 2], o.roll_range_deg);
+        r.weights.resize(kNumControls);
+        for (int k = 0; k < kJawDim; ++k) r.weights[JawControls()[k]] = jp[i * kJawDim + k];
+        for (int k = 0; k < kExpressionDim; ++k) {
+          r.weights[ExpressionControls()[k]] = wp[i * kExpressionDim + k];
+        }
+        std::copy(lp + i * kLandmarkDim, lp + (i + 1) * kLandmarkDim, r.landmarks.data());
+      }
+    }
+  }));
+  return out;
+}
+
+}  // namespace avatar::regress

@@ -1,0 +1,131 @@
+// The learned regressor of METHOD.md §9: small MLPs on the "synthetic" embedding
+// e = E(D_S(E(I))) predicting head pose P(e), the jaw controls J(e, P), the other
+// expression controls W(e, P, J) and the 68 landmarks L(P, J, W), trained in three stages
+// (synthetic supervision; landmark model with the delta hinge; fine-tuning on synthetic and
+// real frames through the frozen landmark model). Torch-free header (pImpl).
+#ifndef AVATAR_COMMON_REGRESS_REGRESSOR_H_
+#define AVATAR_COMMON_REGRESS_REGRESSOR_H_
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/util/cancel.h"
+
+namespace avatar::regress {
+
+inline constexpr int kNumLandmarks = 68;
+inline constexpr int kNumControls = 52;  // ARKit order (rig/arkit.h)
+
+// Row-major like deepfake::Latents: one embedding per row.
+using Embeddings = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+// 68 landmarks, (x, y) normalised to [0, 1] by the crop side (x / width, y / height).
+using NormalizedLandmarks = Eigen::Matrix<float, kNumLandmarks, 2, Eigen::RowMajor>;
+
+struct RegressorOptions {
+  // Hidden layer widths of each MLP (fully connected + leaky ReLU, sigmoid output).
+  std::vector<int> pose_hidden = {256, 128};
+  std::vector<int> jaw_hidden = {256, 128};
+  std::vector<int> expression_hidden = {256, 256};
+  std::vector<int> landmark_hidden = {256, 256};
+  double leaky_slope = 0.2;
+  // Pose outputs are sigmoids mapped linearly onto [-range, range] degrees.
+  double pitch_range_deg = 45;
+  double yaw_range_deg = 90;
+  double roll_range_deg = 45;
+  // Steps (minibatches) of each training stage; batch size per set.
+  int stage1_steps = 3000;
+  int stage2_steps = 2000;
+  int stage3_steps = 2000;
+  int batch_size = 64;
+  double learning_rate = 1e-3;
+  // Stage 3 fine-tunes P, J, W at this fraction of learning_rate (measured on the toy problem
+  // of README.md: 0.3 keeps the large-yaw gain of stage 3 and most of the expression accuracy
+  // that 1.0 loses).
+  double stage3_learning_rate_scale = 0.3;
+  // Hinge of stages 2 and 3: landmark errors (Euclidean, normalised units) under delta cost 0.
+  double landmark_delta = 0.01;
+  // Stage 3: weight of the real-set hinge term relative to the synthetic terms.
+  double real_landmark_weight = 1.0;
+  uint64_t seed = 1;
+  int num_threads = 0;  // torch intra-op threads; 0 = all cores
+  absl::Status Validate() const;
+};
+
+// A synthetic sample: its embedding and the ground truth it was rendered with. Pose in the
+// performance convention (motion/performance.h), seen from the aligned crop's camera.
+struct SyntheticExample {
+  double pitch_deg = 0, yaw_deg = 0, roll_deg = 0;
+  Eigen::VectorXf weights;         // kNumControls, in [0, 1]
+  NormalizedLandmarks landmarks;   // m for this sample (projected rig landmarks in the crop)
+};
+
+// A real frame: its embedding and the detector's landmarks in the aligned crop.
+struct RealExample {
+  NormalizedLandmarks landmarks;
+};
+
+struct Prediction {
+  double pitch_deg = 0, yaw_deg = 0, roll_deg = 0;
+  Eigen::VectorXf weights;        // kNumControls, in [0, 1]
+  NormalizedLandmarks landmarks;  // L(P(e), J(e, P), W(e, P, J))
+};
+
+// Mean loss terms at the end of each stage (on the training data), for reports and tests.
+struct TrainingReport {
+  double stage1_pose = 0, stage1_jaw = 0, stage1_expression = 0;
+  double stage2_landmark_hinge = 0;
+  double stage3_pose = 0, stage3_jaw = 0, stage3_expression = 0;
+  double stage3_synthetic_hinge = 0, stage3_real_hinge = 0;
+  double seconds = 0;
+  // Synthetic samples whose pose was outside +-range on some angle; their pose targets were
+  // clamped to the range (the sigmoid outputs cannot represent more).
+  int synthetic_poses_clamped = 0;
+  // Wall time of each stage (seconds / steps = time per training step).
+  double stage1_seconds = 0, stage2_seconds = 0, stage3_seconds = 0;
+};
+
+class Regressor {
+ public:
+  // Trains all three stages. synthetic_embeddings rows match synthetic (>= 2 rows);
+  // real_embeddings rows match real (may be empty: stage 3 then uses synthetic only).
+  // Same column count (the embedding size) everywhere. INVALID_ARGUMENT on mismatches or
+  // non-finite values (poses outside the ranges are clamped, see TrainingReport);
+  // CANCELLED between steps; progress over all stages.
+  static absl::StatusOr<std::unique_ptr<Regressor>> Train(
+      const Embeddings& synthetic_embeddings, const std::vector<SyntheticExample>& synthetic,
+      const Embeddings& real_embeddings, const std::vector<RealExample>& real,
+      const RegressorOptions& options, const CancelToken* cancel = nullptr,
+      const ProgressFn& progress = {});
+  // From ToBytes(); INVALID_ARGUMENT if the bytes are not a regressor.
+  static absl::StatusOr<std::unique_ptr<Regressor>> FromBytes(const std::string& bytes,
+                                                              int num_threads = 0);
+  ~Regressor();
+
+  absl::StatusOr<std::string> ToBytes() const;
+  int embedding_dim() const;
+  const RegressorOptions& options() const;
+  const TrainingReport& report() const;  // zeros for a loaded model
+
+  // One prediction per row; INVALID_ARGUMENT on a wrong column count. Thread-safe.
+  absl::StatusOr<std::vector<Prediction>> Predict(const Embeddings& embeddings) const;
+
+ private:
+  struct Impl;
+  explicit Regressor(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// The jaw controls J predicts (jawForward, jawLeft, jawRight, jawOpen, ARKit indices); W
+// predicts the other 48.
+const std::array<int, 4>& JawControls();
+
+}  // namespace avatar::regress
+
+#endif  // AVATAR_COMMON_REGRESS_REGRESSOR_H_

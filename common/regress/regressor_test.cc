@@ -1,0 +1,419 @@
+// Regressor tests: learnability on the toy problem (toy_problem.h), the effect of stage 3 on
+// out-of-range yaw, serialisation, determinism, thread safety and input checks.
+#include "common/regress/regressor.h"
+
+#include <cmath>
+#include <iostream>
+#include <thread>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "common/regress/toy_problem.h"
+
+namespace avatar::regress {
+namespace {
+
+using ::testing::HasSubstr;
+
+// Held-out errors on the toy problem, measured over 4 regressor/problem seeds (ranges in the
+// comments, README.md "Numbers"), with ~1.4x margin.
+constexpr double kMaxPoseMaeDeg = 4.5;      // measured 2.79 - 2.99 deg (mean of the 3 angles)
+constexpr double kMaxJawMae = 0.065;        // measured 0.035 - 0.041
+constexpr double kMaxWeightRmse = 0.13;     // measured 0.084 - 0.089 (the 48 non-jaw controls)
+constexpr double kMaxLandmarkError = 0.05;  // measured 0.033 - 0.035 (mean Euclidean, [0,1])
+// The trained model must beat predicting the training mean by these factors (measured:
+// pose 5.3 - 5.8x, jaw 5.05 - 5.35x, weights 2.92 - 3.10x, landmarks 2.87 - 3.0x).
+constexpr double kMinPoseJawGainOverMean = 3.0;
+constexpr double kMinWeightLandmarkGainOverMean = 2.0;
+
+struct Metrics {
+  double pose_mae_deg = 0, yaw_mae_deg = 0, jaw_mae = 0, weight_rmse = 0, landmark_error = 0;
+};
+
+std::ostream& operator<<(std::ostream& os, const Metrics& m) {
+  return os << "pose MAE " << m.pose_mae_deg << " deg, yaw MAE " << m.yaw_mae_deg
+            << " deg, jaw MAE " << m.jaw_mae << ", weight RMSE " << m.weight_rmse
+            << ", landmark error " << m.landmark_error;
+}
+
+bool IsJaw(int c) {
+  for (int j : JawControls()) {
+    if (j == c) return true;
+  }
+  return false;
+}
+
+Metrics Evaluate(const std::vector<Prediction>& pred, const std::vector<SyntheticExample>& truth) {
+  Metrics m;
+  const double n = static_cast<double>(truth.size());
+  for (size_t i = 0; i < truth.size(); ++i) {
+    const Prediction& p = pred[i];
+    const SyntheticExample& t = truth[i];
+    m.pose_mae_deg += (std::abs(p.pitch_deg - t.pitch_deg) + std::abs(p.yaw_deg - t.yaw_deg) +
+                       std::abs(p.roll_deg - t.roll_deg)) /
+                      3 / n;
+    m.yaw_mae_deg += std::abs(p.yaw_deg - t.yaw_deg) / n;
+    for (int c = 0; c < kNumControls; ++c) {
+      const double d = p.weights[c] - t.weights[c];
+      if (IsJaw(c)) {
+        m.jaw_mae += std::abs(d) / (4 * n);
+      } else {
+        m.weight_rmse += d * d / (48 * n);
+      }
+    }
+    m.landmark_error += (p.landmarks - t.landmarks).rowwise().norm().mean() / n;
+  }
+  m.weight_rmse = std::sqrt(m.weight_rmse);
+  return m;
+}
+
+// The trivial predictor: the training set's mean pose, weights and landmarks for everyone.
+std::vector<Prediction> MeanPredictor(const std::vector<SyntheticExample>& train, size_t n) {
+  Prediction mean;
+  mean.weights = Eigen::VectorXf::Zero(kNumControls);
+  mean.landmarks.setZero();
+  for (const SyntheticExample& t : train) {
+    mean.pitch_deg += t.pitch_deg / train.size();
+    mean.yaw_deg += t.yaw_deg / train.size();
+    mean.roll_deg += t.roll_deg / train.size();
+    mean.weights += t.weights / static_cast<float>(train.size());
+    mean.landmarks += t.landmarks / static_cast<float>(train.size());
+  }
+  return std::vector<Prediction>(n, mean);
+}
+
+std::vector<RealExample> AsReal(const std::vector<SyntheticExample>& s) {
+  std::vector<RealExample> r(s.size());
+  for (size_t i = 0; i < s.size(); ++i) r[i].landmarks = s[i].landmarks;
+  return r;
+}
+
+RegressorOptions SmallOptions() {
+  RegressorOptions o;
+  o.pose_hidden = {128, 64};
+  o.jaw_hidden = {64, 64};
+  o.expression_hidden = {128, 128};
+  o.landmark_hidden = {128, 128};
+  o.stage1_steps = 1500;
+  o.stage2_steps = 1000;
+  o.stage3_steps = 300;
+  o.batch_size = 64;
+  o.num_threads = 1;
+  return o;
+}
+
+// One trained model shared by the tests that only need "a trained regressor".
+class RegressorTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    toy::ToyProblem problem;
+    problem.Draw(1500, toy::Sampling(), &train_e_, &train_);
+    problem.Draw(300, toy::Sampling(), &test_e_, &test_);
+    absl::StatusOr<std::unique_ptr<Regressor>> r =
+        Regressor::Train(train_e_, train_, Embeddings(), {}, SmallOptions());
+    ASSERT_TRUE(r.ok()) << r.status();
+    model_ = r->release();
+  }
+  static void TearDownTestSuite() { delete model_; }
+
+  static Embeddings train_e_, test_e_;
+  static std::vector<SyntheticExample> train_, test_;
+  static Regressor* model_;
+};
+Embeddings RegressorTest::train_e_, RegressorTest::test_e_;
+std::vector<SyntheticExample> RegressorTest::train_, RegressorTest::test_;
+Regressor* RegressorTest::model_ = nullptr;
+
+TEST_F(RegressorTest, LearnsTheToyProblem) {
+  ASSERT_NE(model_, nullptr);
+  absl::StatusOr<std::vector<Prediction>> pred = model_->Predict(test_e_);
+  ASSERT_TRUE(pred.ok()) << pred.status();
+  ASSERT_EQ(pred->size(), test_.size());
+  const Metrics m = Evaluate(*pred, test_);
+  const Metrics base = Evaluate(MeanPredictor(train_, test_.size()), test_);
+  std::cout << "held-out model: " << m << "\nheld-out mean predictor: " << base << "\n";
+  const TrainingReport& r = model_->report();
+  std::cout << "report: stage1 pose " << r.stage1_pose << " jaw " << r.stage1_jaw << " expr "
+            << r.stage1_expression << " stage2 hinge " << r.stage2_landmark_hinge
+            << " stage3 pose " << r.stage3_pose << " syn hinge " << r.stage3_synthetic_hinge
+            << " seconds " << r.seconds << "\n";
+  EXPECT_LT(m.pose_mae_deg, kMaxPoseMaeDeg);
+  EXPECT_LT(m.jaw_mae, kMaxJawMae);
+  EXPECT_LT(m.weight_rmse, kMaxWeightRmse);
+  EXPECT_LT(m.landmark_error, kMaxLandmarkError);
+  EXPECT_LT(m.pose_mae_deg * kMinPoseJawGainOverMean, base.pose_mae_deg);
+  EXPECT_LT(m.jaw_mae * kMinPoseJawGainOverMean, base.jaw_mae);
+  EXPECT_LT(m.weight_rmse * kMinWeightLandmarkGainOverMean, base.weight_rmse);
+  EXPECT_LT(m.landmark_error * kMinWeightLandmarkGainOverMean, base.landmark_error);
+  // The report holds the training losses of every stage (no real set: no real hinge).
+  EXPECT_GT(r.stage1_pose, 0);
+  EXPECT_GT(r.stage2_landmark_hinge, 0);
+  EXPECT_GT(r.stage3_pose, 0);
+  EXPECT_EQ(r.stage3_real_hinge, 0);
+  EXPECT_EQ(r.synthetic_poses_clamped, 0);
+  EXPECT_GT(r.seconds, 0);
+  EXPECT_GT(r.stage1_seconds, 0);
+  EXPECT_GT(r.stage3_seconds, 0);
+}
+
+TEST_F(RegressorTest, PredictionsAreInRange) {
+  ASSERT_NE(model_, nullptr);
+  absl::StatusOr<std::vector<Prediction>> pred = model_->Predict(test_e_.topRows(20));
+  ASSERT_TRUE(pred.ok()) << pred.status();
+  for (const Prediction& p : *pred) {
+    EXPECT_LE(std::abs(p.yaw_deg), model_->options().yaw_range_deg);
+    ASSERT_EQ(p.weights.size(), kNumControls);
+    EXPECT_GE(p.weights.minCoeff(), 0);
+    EXPECT_LE(p.weights.maxCoeff(), 1);
+    EXPECT_GE(p.landmarks.minCoeff(), 0);
+    EXPECT_LE(p.landmarks.maxCoeff(), 1);
+  }
+  absl::StatusOr<std::vector<Prediction>> none = model_->Predict(Embeddings(0, 128));
+  ASSERT_TRUE(none.ok()) << none.status();
+  EXPECT_TRUE(none->empty());
+}
+
+TEST_F(RegressorTest, BytesRoundTripGivesIdenticalPredictions) {
+  ASSERT_NE(model_, nullptr);
+  absl::StatusOr<std::string> bytes = model_->ToBytes();
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  absl::StatusOr<std::unique_ptr<Regressor>> loaded = Regressor::FromBytes(*bytes, 1);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ((*loaded)->embedding_dim(), 128);
+  EXPECT_EQ((*loaded)->options().expression_hidden, SmallOptions().expression_hidden);
+  EXPECT_EQ((*loaded)->options().stage1_steps, SmallOptions().stage1_steps);
+  EXPECT_EQ((*loaded)->options().stage3_learning_rate_scale,
+            SmallOptions().stage3_learning_rate_scale);
+  EXPECT_EQ((*loaded)->report().seconds, 0);
+  absl::StatusOr<std::unique_ptr<Regressor>> truncated =
+      Regressor::FromBytes(bytes->substr(0, bytes->size() / 2));
+  EXPECT_EQ(truncated.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(truncated.status().message(), HasSubstr("regressor model"));
+  const Embeddings e = test_e_.topRows(50);
+  absl::StatusOr<std::vector<Prediction>> a = model_->Predict(e);
+  absl::StatusOr<std::vector<Prediction>> b = (*loaded)->Predict(e);
+  ASSERT_TRUE(a.ok() && b.ok());
+  for (size_t i = 0; i < a->size(); ++i) {
+    EXPECT_EQ((*a)[i].pitch_deg, (*b)[i].pitch_deg);
+    EXPECT_EQ((*a)[i].yaw_deg, (*b)[i].yaw_deg);
+    EXPECT_EQ((*a)[i].roll_deg, (*b)[i].roll_deg);
+    EXPECT_EQ((*a)[i].weights, (*b)[i].weights);
+    EXPECT_EQ((*a)[i].landmarks, (*b)[i].landmarks);
+  }
+}
+
+TEST_F(RegressorTest, PredictIsThreadSafe) {
+  ASSERT_NE(model_, nullptr);
+  const Embeddings e = test_e_.topRows(64);
+  absl::StatusOr<std::vector<Prediction>> serial = model_->Predict(e);
+  ASSERT_TRUE(serial.ok());
+  std::vector<std::vector<Prediction>> results(4);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int rep = 0; rep < 20; ++rep) {
+        absl::StatusOr<std::vector<Prediction>> p = model_->Predict(e);
+        if (p.ok()) results[t] = *std::move(p);
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (const auto& r : results) {
+    ASSERT_EQ(r.size(), serial->size());
+    for (size_t i = 0; i < r.size(); ++i) {
+      EXPECT_NEAR(r[i].yaw_deg, (*serial)[i].yaw_deg, 1e-4);
+      EXPECT_TRUE(r[i].weights.isApprox((*serial)[i].weights, 1e-5f));
+    }
+  }
+}
+
+TEST_F(RegressorTest, WrongEmbeddingWidthIsInvalidArgument) {
+  ASSERT_NE(model_, nullptr);
+  absl::StatusOr<std::vector<Prediction>> p = model_->Predict(Embeddings::Zero(3, 512));
+  EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(p.status().message(), HasSubstr("512 columns"));
+  EXPECT_THAT(p.status().message(), HasSubstr("embedding_dim is 128"));
+}
+
+TEST(RegressorBytesTest, JunkIsInvalidArgument) {
+  absl::StatusOr<std::unique_ptr<Regressor>> r = Regressor::FromBytes("junk");
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(r.status().message(), HasSubstr("not a torch archive"));
+}
+
+// Stage 3 is what makes out-of-range yaw work (METHOD.md §9): the synthetic set covers
+// |yaw| <= 30 deg, the real set (landmarks only) up to 60 deg; fine-tuning through the frozen
+// landmark model must cut the yaw error on large-yaw real frames.
+TEST(RegressorStage3Test, FineTuningOnRealLandmarksReducesLargeYawError) {
+  toy::ToyProblem problem;
+  toy::Sampling narrow;
+  narrow.max_abs_yaw_deg = 30;
+  toy::Sampling wide;
+  wide.max_abs_yaw_deg = 60;
+  toy::Sampling large;
+  large.min_abs_yaw_deg = 40;
+  large.max_abs_yaw_deg = 60;
+  Embeddings syn_e, real_e, test_e;
+  std::vector<SyntheticExample> syn, real_truth, test;
+  problem.Draw(1500, narrow, &syn_e, &syn);
+  problem.Draw(1500, wide, &real_e, &real_truth);
+  problem.Draw(300, large, &test_e, &test);
+  const std::vector<RealExample> real = AsReal(real_truth);
+
+  RegressorOptions o = SmallOptions();
+  o.stage3_steps = 0;
+  absl::StatusOr<std::unique_ptr<Regressor>> before =
+      Regressor::Train(syn_e, syn, real_e, real, o);
+  ASSERT_TRUE(before.ok()) << before.status();
+  o.stage3_steps = 1500;
+  absl::StatusOr<std::unique_ptr<Regressor>> after =
+      Regressor::Train(syn_e, syn, real_e, real, o);
+  ASSERT_TRUE(after.ok()) << after.status();
+  const Metrics m0 = Evaluate(*(*before)->Predict(test_e), test);
+  const Metrics m1 = Evaluate(*(*after)->Predict(test_e), test);
+  std::cout << "large-yaw real, stages 1-2: " << m0 << "\nlarge-yaw real, stages 1-3: " << m1
+            << "\nstage 3 real hinge " << (*after)->report().stage3_real_hinge << "\n";
+  // Measured over 4 seeds: yaw MAE 9.0 - 9.6 deg -> 4.4 - 5.3 deg (1.76 - 2.04x).
+  constexpr double kMinYawErrorReduction = 1.3;
+  EXPECT_LT(m1.yaw_mae_deg * kMinYawErrorReduction, m0.yaw_mae_deg);
+  EXPECT_GT((*after)->report().stage3_real_hinge, 0);
+}
+
+class RegressorInputTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    toy::ToyProblem problem(16);
+    problem.Draw(40, toy::Sampling(), &e_, &syn_);
+    o_.pose_hidden = o_.jaw_hidden = o_.expression_hidden = o_.landmark_hidden = {16};
+    o_.stage1_steps = o_.stage2_steps = o_.stage3_steps = 20;
+    o_.batch_size = 8;
+    o_.num_threads = 1;
+  }
+  absl::Status TrainStatus() {
+    return Regressor::Train(e_, syn_, real_e_, real_, o_).status();
+  }
+  Embeddings e_, real_e_;
+  std::vector<SyntheticExample> syn_;
+  std::vector<RealExample> real_;
+  RegressorOptions o_;
+};
+
+TEST_F(RegressorInputTest, MismatchedRowsAreInvalidArgument) {
+  syn_.pop_back();
+  const absl::Status s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("has 40 rows but there are 39 synthetic examples"));
+}
+
+TEST_F(RegressorInputTest, MismatchedRealWidthIsInvalidArgument) {
+  real_e_ = Embeddings::Zero(2, 15);
+  real_.resize(2);
+  for (RealExample& r : real_) r.landmarks.setConstant(0.5f);
+  const absl::Status s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("real_embeddings has 15 columns"));
+}
+
+TEST_F(RegressorInputTest, WrongWeightCountIsInvalidArgument) {
+  syn_[3].weights.resize(51);
+  const absl::Status s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("synthetic[3].weights has 51 entries"));
+}
+
+TEST_F(RegressorInputTest, NanIsInvalidArgument) {
+  e_(5, 2) = std::nanf("");
+  absl::Status s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("synthetic_embeddings contains NaN"));
+  e_(5, 2) = 0;
+  syn_[7].landmarks(3, 1) = std::nanf("");
+  s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("synthetic[7].landmarks contains NaN"));
+}
+
+TEST_F(RegressorInputTest, PoseOutsideRangeIsClampedAndCounted) {
+  syn_[2].yaw_deg = 120;
+  syn_[4].pitch_deg = -50;
+  syn_[4].roll_deg = 46;
+  absl::StatusOr<std::unique_ptr<Regressor>> r =
+      Regressor::Train(e_, syn_, real_e_, real_, o_);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ((*r)->report().synthetic_poses_clamped, 2);
+  syn_[5].roll_deg = std::nan("");
+  const absl::Status s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("synthetic[5].roll_deg is not finite"));
+}
+
+TEST_F(RegressorInputTest, CancelGivesCancelled) {
+  CancelToken cancel;
+  double last_fraction = -1;
+  const absl::Status s =
+      Regressor::Train(e_, syn_, real_e_, real_, o_, &cancel,
+                       [&](double fraction, const std::string& message) {
+                         last_fraction = fraction;
+                         if (message.find("stage 2/3") != std::string::npos) cancel.Cancel();
+                       })
+          .status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kCancelled);
+  EXPECT_THAT(s.message(), HasSubstr("stage 2"));
+  EXPECT_GT(last_fraction, 0.3);
+  EXPECT_LT(last_fraction, 0.5);
+}
+
+TEST_F(RegressorInputTest, ProgressCoversAllStagesAndSameSeedIsDeterministic) {
+  std::vector<double> fractions;
+  absl::StatusOr<std::unique_ptr<Regressor>> a = Regressor::Train(
+      e_, syn_, real_e_, real_, o_, nullptr,
+      [&](double f, const std::string&) { fractions.push_back(f); });
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_FALSE(fractions.empty());
+  EXPECT_EQ(fractions.front(), 0);
+  EXPECT_EQ(fractions.back(), 1);
+  EXPECT_TRUE(std::is_sorted(fractions.begin(), fractions.end()));
+  absl::StatusOr<std::unique_ptr<Regressor>> b = Regressor::Train(e_, syn_, real_e_, real_, o_);
+  ASSERT_TRUE(b.ok()) << b.status();
+  const std::vector<Prediction> pa = *(*a)->Predict(e_), pb = *(*b)->Predict(e_);
+  for (size_t i = 0; i < pa.size(); ++i) {
+    EXPECT_EQ(pa[i].yaw_deg, pb[i].yaw_deg);
+    EXPECT_EQ(pa[i].weights, pb[i].weights);
+  }
+}
+
+TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
+  EXPECT_TRUE(RegressorOptions().Validate().ok());
+  struct Case {
+    void (*mutate)(RegressorOptions&);
+    const char* message;
+  };
+  const Case cases[] = {
+      {[](RegressorOptions& o) { o.pose_hidden = {64, 0}; }, "pose_hidden[1] = 0 must be >= 1"},
+      {[](RegressorOptions& o) { o.landmark_hidden = {-3}; }, "landmark_hidden[0] = -3"},
+      {[](RegressorOptions& o) { o.yaw_range_deg = 0; }, "yaw_range_deg = 0 must be in (0, 180]"},
+      {[](RegressorOptions& o) { o.stage1_steps = 0; }, "stage1_steps = 0 must be >= 1"},
+      {[](RegressorOptions& o) { o.stage3_steps = -1; }, "stage3_steps = -1 must be >= 0"},
+      {[](RegressorOptions& o) { o.batch_size = 0; }, "batch_size = 0 must be >= 1"},
+      {[](RegressorOptions& o) { o.learning_rate = 0; }, "learning_rate = 0 must be > 0"},
+      {[](RegressorOptions& o) { o.stage3_learning_rate_scale = -1; },
+       "stage3_learning_rate_scale = -1 must be > 0"},
+      {[](RegressorOptions& o) { o.landmark_delta = -0.1; }, "landmark_delta = -0.1"},
+      {[](RegressorOptions& o) { o.leaky_slope = 1; }, "leaky_slope = 1 must be in [0, 1)"},
+      {[](RegressorOptions& o) { o.real_landmark_weight = -1; }, "real_landmark_weight = -1"},
+      {[](RegressorOptions& o) { o.num_threads = -2; }, "num_threads = -2"},
+  };
+  for (const Case& c : cases) {
+    RegressorOptions o;
+    c.mutate(o);
+    const absl::Status s = o.Validate();
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.message;
+    EXPECT_THAT(s.message(), HasSubstr(c.message));
+  }
+  RegressorOptions o;
+  o.stage3_steps = 0;  // allowed: stages 1-2 only
+  EXPECT_TRUE(o.Validate().ok());
+}
+
+}  // namespace
+}  // namespace avatar::regress

@@ -1,0 +1,262 @@
+// Stages 1-3 of METHOD.md §9. Norm of the supervised terms L_P, L_J, L_W: squared Euclidean
+// norm per sample (summed over the outputs, like the hinge sums over the landmarks), mean
+// over the batch (why, and what mean L1 did: README.md "Losses"). Landmark hinge:
+// per-landmark Euclidean distance in normalised units, summed over the 68 landmarks, averaged
+// over the batch.
+#include "common/regress/train.h"
+
+#include <ATen/CPUGeneratorImpl.h>
+
+#include <algorithm>
+#include <chrono>
+
+#include "absl/strings/str_format.h"
+
+namespace avatar::regress {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr int kReportWindow = 100;   // steps averaged into TrainingReport
+constexpr int kProgressEvery = 10;   // steps between progress callbacks
+constexpr int64_t kChunk = 4096;     // rows per forward when precomputing stage-2 inputs
+
+double Seconds(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// ||pred - target||^2 per row, mean over rows.
+torch::Tensor MeanSquared(const torch::Tensor& pred, const torch::Tensor& target) {
+  return (pred - target).pow(2).sum(1).mean();
+}
+
+// sum_k max(0, ||pred_k - m_k|| - delta), mean over the batch. The epsilon keeps the sqrt's
+// gradient finite at a zero error (such terms are under delta and contribute none anyway).
+torch::Tensor Hinge(const torch::Tensor& pred, const torch::Tensor& m, double delta) {
+  const torch::Tensor d = (pred - m).view({-1, kNumLandmarks, 2});
+  const torch::Tensor dist = (d.pow(2).sum(-1) + 1e-12).sqrt();
+  return torch::relu(dist - delta).sum(1).mean();
+}
+
+// Mean of the last kReportWindow values.
+class Tail {
+ public:
+  void Add(double v) { values_.push_back(v); }
+  double Mean() const {
+    if (values_.empty()) return 0;
+    const size_t n = std::min<size_t>(kReportWindow, values_.size());
+    double s = 0;
+    for (size_t i = values_.size() - n; i < values_.size(); ++i) s += values_[i];
+    return s / n;
+  }
+
+ private:
+  std::vector<double> values_;
+};
+
+struct Supervised {
+  torch::Tensor pose, jaw, expression;  // L_P, L_J, L_W
+  torch::Tensor p_hat, j_hat, w_hat;    // P(e), J(e, P(e)), W(e, P(e), J(e, P(e)))
+};
+
+// L_P, L_J, L_W of one synthetic batch. The predicted and ground-truth conditioning paths
+// of J and W run as one batch of 2n rows (no batch statistics anywhere, so this is exact).
+Supervised SupervisedLosses(Networks& nets, const torch::Tensor& e, const torch::Tensor& p,
+                            const torch::Tensor& wj, const torch::Tensor& wc) {
+  const int64_t n = e.size(0);
+  Supervised s;
+  s.p_hat = nets.Pose(e);
+  const torch::Tensor e2 = torch::cat({e, e});
+  const torch::Tensor p2 = torch::cat({s.p_hat, p});
+  const torch::Tensor j2 = nets.Jaw(e2, p2);
+  s.j_hat = j2.narrow(0, 0, n);
+  const torch::Tensor w2 = nets.Expression(e2, p2, torch::cat({s.j_hat, wj}));
+  s.w_hat = w2.narrow(0, 0, n);
+  s.pose = MeanSquared(s.p_hat, p);
+  s.jaw = MeanSquared(s.j_hat, wj) + MeanSquared(j2.narrow(0, n, n), wj);
+  s.expression = MeanSquared(s.w_hat, wc) + MeanSquared(w2.narrow(0, n, n), wc);
+  return s;
+}
+
+class Runner {
+ public:
+  Runner(Networks& nets, const TrainingTensors& data, const CancelToken* cancel,
+         const ProgressFn& progress)
+      : nets_(nets),
+        d_(data),
+        o_(nets.options),
+        cancel_(cancel),
+        progress_(progress),
+        gen_(at::detail::createCPUGenerator(o_.seed * 0x9E3779B97F4A7C15ULL + 7)),
+        total_steps_(o_.stage1_steps + o_.stage2_steps + o_.stage3_steps) {}
+
+  absl::StatusOr<TrainingReport> Run() {
+    const Clock::time_point t0 = Clock::now();
+    TrainingReport r;
+    Clock::time_point ts = Clock::now();
+    if (absl::Status s = Stage1(r); !s.ok()) return s;
+    r.stage1_seconds = Seconds(ts);
+    ts = Clock::now();
+    if (absl::Status s = Stage2(r); !s.ok()) return s;
+    r.stage2_seconds = Seconds(ts);
+    ts = Clock::now();
+    if (absl::Status s = Stage3(r); !s.ok()) return s;
+    r.stage3_seconds = Seconds(ts);
+    r.seconds = Seconds(t0);
+    if (progress_) progress_(1.0, "regressor training done");
+    return r;
+  }
+
+ private:
+  torch::Tensor Sample(int64_t rows) {
+    return torch::randint(0, rows, {o_.batch_size}, gen_,
+                          torch::TensorOptions().dtype(torch::kLong));
+  }
+
+  // Cancellation and progress before each step.
+  absl::Status Tick(int stage, int step, int stage_steps, double last_loss) {
+    if (cancel_ != nullptr && cancel_->cancelled()) {
+      return absl::CancelledError(absl::StrFormat(
+          "regressor training cancelled at stage %d step %d/%d", stage, step, stage_steps));
+    }
+    if (progress_ && (step % kProgressEvery == 0)) {
+      progress_(static_cast<double>(done_) / total_steps_,
+                absl::StrFormat("regressor stage %d/3 step %d/%d loss %.5g", stage, step,
+                                stage_steps, last_loss));
+    }
+    ++done_;
+    return absl::OkStatus();
+  }
+
+  absl::Status Stage1(TrainingReport& r) {
+    torch::optim::Adam adam(nets_.PoseJawExpressionParameters(),
+                            torch::optim::AdamOptions(o_.learning_rate));
+    Tail pose, jaw, expr;
+    double last = 0;
+    for (int step = 0; step < o_.stage1_steps; ++step) {
+      if (absl::Status s = Tick(1, step, o_.stage1_steps, last); !s.ok()) return s;
+      const torch::Tensor i = Sample(d_.synthetic_e.size(0));
+      const Supervised sup = SupervisedLosses(nets_, d_.synthetic_e.index_select(0, i),
+                                              d_.pose.index_select(0, i),
+                                              d_.jaw.index_select(0, i),
+                                              d_.expression.index_select(0, i));
+      const torch::Tensor loss = sup.pose + sup.jaw + sup.expression;
+      adam.zero_grad();
+      loss.backward();
+      adam.step();
+      pose.Add(sup.pose.item<double>());
+      jaw.Add(sup.jaw.item<double>());
+      expr.Add(sup.expression.item<double>());
+      last = loss.item<double>();
+    }
+    r.stage1_pose = pose.Mean();
+    r.stage1_jaw = jaw.Mean();
+    r.stage1_expression = expr.Mean();
+    return absl::OkStatus();
+  }
+
+  absl::Status Stage2(TrainingReport& r) {
+    // P, J, W are frozen in this stage, so their outputs on the synthetic set are fixed:
+    // compute them once instead of every step.
+    torch::Tensor predicted;  // [N, 55] = P ++ J ++ W
+    {
+      torch::NoGradGuard no_grad;
+      std::vector<torch::Tensor> parts;
+      const int64_t n = d_.synthetic_e.size(0);
+      for (int64_t b = 0; b < n; b += kChunk) {
+        const torch::Tensor e = d_.synthetic_e.narrow(0, b, std::min(kChunk, n - b));
+        const torch::Tensor p = nets_.Pose(e);
+        const torch::Tensor j = nets_.Jaw(e, p);
+        parts.push_back(torch::cat({p, j, nets_.Expression(e, p, j)}, 1));
+      }
+      predicted = torch::cat(parts);
+    }
+    const torch::Tensor truth = torch::cat({d_.pose, d_.jaw, d_.expression}, 1);
+    torch::optim::Adam adam(nets_.landmark->parameters(),
+                            torch::optim::AdamOptions(o_.learning_rate));
+    Tail hinge;
+    double last = 0;
+    for (int step = 0; step < o_.stage2_steps; ++step) {
+      if (absl::Status s = Tick(2, step, o_.stage2_steps, last); !s.ok()) return s;
+      const torch::Tensor i = Sample(d_.synthetic_e.size(0));
+      const torch::Tensor m = d_.synthetic_m.index_select(0, i);
+      const torch::Tensor out = nets_.landmark->forward(
+          torch::cat({predicted.index_select(0, i), truth.index_select(0, i)}));
+      const int64_t n = i.size(0);
+      const torch::Tensor loss = Hinge(out.narrow(0, 0, n), m, o_.landmark_delta) +
+                                 Hinge(out.narrow(0, n, n), m, o_.landmark_delta);
+      adam.zero_grad();
+      loss.backward();
+      adam.step();
+      last = loss.item<double>();
+      hinge.Add(last);
+    }
+    r.stage2_landmark_hinge = hinge.Mean();
+    return absl::OkStatus();
+  }
+
+  absl::Status Stage3(TrainingReport& r) {
+    if (o_.stage3_steps == 0) return absl::OkStatus();
+    for (auto& p : nets_.landmark->parameters()) p.requires_grad_(false);  // L is frozen
+    torch::optim::Adam adam(
+        nets_.PoseJawExpressionParameters(),
+        torch::optim::AdamOptions(o_.learning_rate * o_.stage3_learning_rate_scale));
+    const bool has_real = d_.real_e.defined() && d_.real_e.size(0) > 0;
+    Tail pose, jaw, expr, syn_hinge, real_hinge;
+    double last = 0;
+    for (int step = 0; step < o_.stage3_steps; ++step) {
+      if (absl::Status s = Tick(3, step, o_.stage3_steps, last); !s.ok()) return s;
+      const torch::Tensor i = Sample(d_.synthetic_e.size(0));
+      const Supervised sup = SupervisedLosses(nets_, d_.synthetic_e.index_select(0, i),
+                                              d_.pose.index_select(0, i),
+                                              d_.jaw.index_select(0, i),
+                                              d_.expression.index_select(0, i));
+      const torch::Tensor hs =
+          Hinge(nets_.Landmarks(sup.p_hat, sup.j_hat, sup.w_hat),
+                d_.synthetic_m.index_select(0, i), o_.landmark_delta);
+      torch::Tensor loss = sup.pose + sup.jaw + sup.expression + hs;
+      if (has_real) {
+        const torch::Tensor k = Sample(d_.real_e.size(0));
+        const torch::Tensor e = d_.real_e.index_select(0, k);
+        const torch::Tensor p = nets_.Pose(e);
+        const torch::Tensor j = nets_.Jaw(e, p);
+        const torch::Tensor w = nets_.Expression(e, p, j);
+        const torch::Tensor hr =
+            Hinge(nets_.Landmarks(p, j, w), d_.real_m.index_select(0, k), o_.landmark_delta);
+        loss = loss + o_.real_landmark_weight * hr;
+        real_hinge.Add(hr.item<double>());
+      }
+      adam.zero_grad();
+      loss.backward();
+      adam.step();
+      pose.Add(sup.pose.item<double>());
+      jaw.Add(sup.jaw.item<double>());
+      expr.Add(sup.expression.item<double>());
+      syn_hinge.Add(hs.item<double>());
+      last = loss.item<double>();
+    }
+    r.stage3_pose = pose.Mean();
+    r.stage3_jaw = jaw.Mean();
+    r.stage3_expression = expr.Mean();
+    r.stage3_synthetic_hinge = syn_hinge.Mean();
+    r.stage3_real_hinge = real_hinge.Mean();
+    return absl::OkStatus();
+  }
+
+  Networks& nets_;
+  const TrainingTensors& d_;
+  const RegressorOptions& o_;
+  const CancelToken* cancel_;
+  const ProgressFn& progress_;
+  at::Generator gen_;
+  const int total_steps_;
+  int done_ = 0;
+};
+
+}  // namespace
+
+absl::StatusOr<TrainingReport> RunStages(Networks& nets, const TrainingTensors& data,
+                                         const CancelToken* cancel, const ProgressFn& progress) {
+  return Runner(nets, data, cancel, progress).Run();
+}
+
+}  // namespace avatar::regress
