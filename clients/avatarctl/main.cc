@@ -99,14 +99,18 @@ std::vector<CommandDef> Commands() {
   commands.push_back(
       {"track",
        "track VIDEO [--avatar ID] [-o performance.glb] [--solver S] [--extract_fps F] "
-       "[--synthetic_samples N] [--train_steps N] [--detach] [--idempotency_key K]",
+       "[--synthetic_samples N] [--train_steps N] [--regressor_steps N] [--smooth FRAMES]\n"
+       "       [--detach] [--idempotency_key K]",
        "Motion capture of one video (a file, uploaded first, or an uploaded video id) on\n"
        "an avatar (default: the template head). Waits and downloads performance.glb to -o;\n"
        "--detach prints the job id as the last line and exits. --solver: regressor\n"
-       "(default; not in this build), inverse-rendering (segmentation deepfake +\n"
-       "differentiable rendering; --synthetic_samples, --train_steps size it) or landmarks.",
+       "(default: MLPs on the segmentation deepfake's latents, METHOD.md §9),\n"
+       "inverse-rendering (segmentation deepfake + differentiable rendering) or landmarks\n"
+       "(fit to the 68 detected landmarks; fastest). --synthetic_samples, --train_steps and\n"
+       "--regressor_steps size the learned solvers; --smooth F smooths the curves over ~F\n"
+       "frames (default 0: off).",
        {{"avatar", "o", "solver", "extract_fps", "synthetic_samples", "train_steps",
-         "idempotency_key"},
+         "regressor_steps", "smooth", "idempotency_key"},
         {"detach"}},
        [](const cli::ParsedArgs& a) -> absl::StatusOr<Action> {
          RETURN_IF_ERROR(Expect(a, "track", 1, 1, "track VIDEO [flags]"));
@@ -123,6 +127,10 @@ std::vector<CommandDef> Commands() {
          o.motion.set_synthetic_samples(static_cast<int32_t>(samples));
          ASSIGN_OR_RETURN(int64_t steps, a.GetInt("train_steps", 0));
          o.motion.set_train_steps(static_cast<int32_t>(steps));
+         ASSIGN_OR_RETURN(int64_t rsteps, a.GetInt("regressor_steps", 0));
+         o.motion.set_regressor_steps(static_cast<int32_t>(rsteps));
+         ASSIGN_OR_RETURN(double smooth, a.GetDouble("smooth", 0));
+         o.motion.set_temporal_smoothing_frames(smooth);
          RETURN_IF_ERROR(o.Validate());
          return Action([o](AvatarClient& c, const Terminal& t) { return RunTrack(c, o, t); });
        }});

@@ -316,6 +316,13 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
     return absl::InvalidArgumentError("synthetic_samples must be >= 0");
   }
   if (request.options().train_steps() < 0) return absl::InvalidArgumentError("train_steps must be >= 0");
+  if (request.options().regressor_steps() < 0) {
+    return absl::InvalidArgumentError("regressor_steps must be >= 0");
+  }
+  const double smooth = request.options().temporal_smoothing_frames();
+  if (!(smooth >= 0 && smooth <= 100)) {
+    return absl::InvalidArgumentError("temporal_smoothing_frames must be in [0, 100]");
+  }
   v1::JobRecordData data;
   v1::Job* job = data.mutable_job();
   job->set_kind(v1::TRACK_MOTION);

@@ -39,8 +39,10 @@ const std::vector<StageSpec>& StagesFor(v1::JobKind kind) {
       {"ingest", {}, WorkerType::kIngestion, 0.05},
       {"analyze", {"ingest"}, WorkerType::kIngestion, 0.05},
       {"synth-dataset", {"analyze"}, WorkerType::kMotion, 0.10},
-      {"train", {"synth-dataset"}, WorkerType::kTraining, 0.60},
-      {"solve", {"train"}, WorkerType::kMotion, 0.20},
+      {"train", {"synth-dataset"}, WorkerType::kTraining, 0.53},
+      {"refine", {"train"}, WorkerType::kMotion, 0.04},
+      {"regress", {"refine"}, WorkerType::kMotion, 0.08},
+      {"solve", {"regress"}, WorkerType::kMotion, 0.15},
       {"export", {"solve"}, WorkerType::kMotion, 0.05},
   };
   static const auto* kNone = new std::vector<StageSpec>{};

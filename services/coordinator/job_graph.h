@@ -24,8 +24,10 @@ struct StageSpec {
   double weight;
 };
 
-// CreateAvatar: ingest -> curate -> turntable -> train -> texture -> export.
-// TrackMotion: ingest -> synth-dataset -> train -> solve -> export.
+// CreateAvatar: ingest -> analyze -> geometry -> turntable -> curate -> train -> texture ->
+// export.
+// TrackMotion: ingest -> analyze -> synth-dataset -> train -> refine -> regress -> solve ->
+// export.
 const std::vector<StageSpec>& StagesFor(v1::JobKind kind);
 
 // Null if the kind has no such stage.

@@ -1,7 +1,8 @@
-# Motion worker stages: synth-dataset, solve (landmark and inverse-rendering solvers), export
-# (METHOD.md §7–9).
-avatar_library(avatar_motion SRCS motion_stages.cc motion_head.cc
-  DEPS avatar_stage avatar_motion_lib avatar_fit avatar_media avatar_gltf avatar_rig
+# Motion worker stages: synth-dataset, refine, regress, solve (regressor, inverse-rendering
+# and landmark solvers), export (METHOD.md §7–9).
+avatar_library(avatar_motion
+  SRCS motion_stages.cc motion_head.cc regress_data.cc refine_stage.cc regress_stage.cc
+  DEPS avatar_regress avatar_texture avatar_stage avatar_motion_lib avatar_motion_metrics avatar_fit avatar_media avatar_gltf avatar_rig
        avatar_head avatar_render avatar_diffrender avatar_deepfake avatar_face
        nlohmann_json::nlohmann_json)
 
@@ -9,3 +10,8 @@ avatar_library(avatar_motion SRCS motion_stages.cc motion_head.cc
 add_executable(motion_eval motion_eval_main.cc)
 target_link_libraries(motion_eval PRIVATE avatar_motion avatar_motion_metrics avatar_face avatar_texture absl::flags
                       absl::flags_parse)
+
+avatar_test(motion_regress_data_test SRCS regress_data_test.cc DEPS avatar_motion TIMEOUT 60)
+
+# The regressor solver's inference chain E, D_S, E, MLPs per frame (issue #7's >= 30 fps goal).
+avatar_benchmark(regress_chain_bench SRCS regress_chain_bench.cc DEPS avatar_motion)

@@ -1,6 +1,7 @@
 #include "services/motion/motion_stages.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -16,11 +17,15 @@
 #include "common/face/head_face_template.h"
 #include "common/fit/rigid_fit.h"
 #include "common/media/frame_manifest.h"
+#include "common/motion/motion_metrics.h"
 #include "common/motion/performance.h"
+#include "common/motion/temporal_filter.h"
 #include "common/motion/segset_dataset.h"
 #include "common/render/renderer.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
+#include "services/motion/regress_data.h"
+#include "services/stage/analysed_frames.h"
 #include "services/stage/stage_io.h"
 
 namespace avatar {
@@ -109,6 +114,136 @@ void ApplyInverseRendering(const diffrender::FrameSolve& ir, motion::FrameSolve*
   }
 }
 
+// The solve stage's outputs: performance.json and report.json (`report` plus the fields
+// every solver shares).
+absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const StageContext& ctx,
+                                       const MotionHead& head, motion::Performance perf,
+                                       json report) {
+  const double smoothing = ctx.request->motion_options().temporal_smoothing_frames();
+  if (smoothing > 0) {
+    RETURN_IF_ERROR(motion::SmoothPerformance(&perf, motion::TemporalFilterOptions::Uniform(smoothing)));
+  }
+  report["temporal_smoothing_frames"] = smoothing;
+  // The same landmark metric for every solver: the solved head's 68 markers against the
+  // detector's landmarks, over all face frames and over the frames the regressor never saw.
+  ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
+  ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
+  ASSIGN_OR_RETURN(motion::LandmarkReprojector reprojector,
+                   motion::LandmarkReprojector::Create(head.mesh, head.rig));
+  std::map<int, size_t> usable;
+  for (size_t k = 0; k < frames.frames.size(); ++k) usable[frames.frames[k].frame] = k;
+  ASSIGN_OR_RETURN(media::FrameManifest manifest, JobManifest(ctx));
+  double all_sum = 0, held_sum = 0;
+  int all_n = 0, held_n = 0;
+  for (size_t i = 0; i < perf.frames.size() && i < manifest.frames.size(); ++i) {
+    auto it = usable.find(manifest.frames[i].index);
+    if (!perf.frames[i].face_found || it == usable.end()) continue;
+    const AnalysedFrame& f = frames.frames[it->second];
+    auto r = reprojector.Evaluate(perf.frames[i], f.width, f.height, options.landmark_fit.rigid.fov_x_deg,
+                                  f.landmarks);
+    if (!r.ok()) continue;  // e.g. a marker behind the camera: not a comparable frame
+    all_sum += r->rms_iod;
+    ++all_n;
+    if (IsRegressHeldOut(static_cast<int>(it->second), options.regress_holdout_every)) {
+      held_sum += r->rms_iod;
+      ++held_n;
+    }
+  }
+  report["landmark_rms_iod"] = all_n > 0 ? all_sum / all_n : 0.0;
+  report["landmark_rms_iod_frames"] = all_n;
+  report["held_out_landmark_rms_iod"] = held_n > 0 ? held_sum / held_n : 0.0;
+  report["held_out_frames"] = held_n;
+  ASSIGN_OR_RETURN(std::string perf_json, motion::WritePerformanceJson(perf));
+  RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
+  const std::string perf_key = ctx.output_prefix() + "performance.json";
+  RETURN_IF_ERROR(ctx.store->Put(perf_key, perf_json).status());
+  report["solver"] = perf.solver;
+  report["fps"] = perf.fps;
+  report["head"] = head.is_avatar ? "avatar" : "template";
+  const std::string report_key = ctx.output_prefix() + "report.json";
+  RETURN_IF_ERROR(PutJson(ctx.store, report_key, report));
+  StageResult result;
+  result.outputs["performance"] = perf_key;
+  result.AddArtifact("solve/report.json", report_key, "application/json");
+  return result;
+}
+
+// METHOD.md §9 inference for the whole clip: e = E(D_S(E(crop))) for every usable frame in
+// batches, the regressor's MLPs, then each prediction placed in its frame.
+absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
+                                             const StageContext& ctx) {
+  ASSIGN_OR_RETURN(media::FrameManifest manifest, JobManifest(ctx));
+  ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
+  ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
+  ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
+  ASSIGN_OR_RETURN(auto seg_model, deepfake::DeepfakeModel::Load(*ctx.store, model_key));
+  ASSIGN_OR_RETURN(std::string regressor_key, ctx.Input("regress.model"));
+  ASSIGN_OR_RETURN(std::string regressor_bytes, ctx.store->Get(regressor_key));
+  ASSIGN_OR_RETURN(auto regressor, regress::Regressor::FromBytes(regressor_bytes, options.regressor.num_threads));
+  ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  ASSIGN_OR_RETURN(PredictionToFrame placer,
+                   PredictionToFrame::Create(head.mesh, head.rig, options.landmark_fit.rigid.fov_x_deg));
+
+  // Crops first (decoding PNGs is not part of the regressor's chain), then the timed chain.
+  std::vector<cv::Mat> crops;
+  for (const AnalysedFrame& f : frames.frames) {
+    RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
+    ASSIGN_OR_RETURN(cv::Mat img, GetImage(ctx.store, f.crop_key));
+    crops.push_back(img);
+  }
+  ctx.Report(0.1, absl::StrCat(crops.size(), " aligned crops loaded"));
+  constexpr int kBatch = 32;
+  std::vector<regress::Prediction> predictions;
+  double chain_s = 0;
+  for (size_t i = 0; i < crops.size(); i += kBatch) {
+    RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
+    const size_t end = std::min(crops.size(), i + kBatch);
+    std::vector<cv::Mat> batch(crops.begin() + i, crops.begin() + end);
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSIGN_OR_RETURN(regress::Embeddings e, SegmentationEmbeddings(*seg_model, batch, kBatch));
+    ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e));
+    chain_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    predictions.insert(predictions.end(), p.begin(), p.end());
+    ctx.Report(0.1 + 0.85 * end / crops.size(),
+               absl::StrFormat("regressed %d of %d frames", static_cast<int>(end),
+                               static_cast<int>(crops.size())));
+  }
+  std::map<int, size_t> by_frame;
+  for (size_t k = 0; k < frames.frames.size(); ++k) by_frame[frames.frames[k].frame] = k;
+  motion::Performance perf;
+  perf.fps = ClipFps(manifest);
+  perf.solver = "regressor";
+  int found = 0;
+  for (const media::FrameEntry& fe : manifest.frames) {
+    motion::FrameSolve fs;
+    fs.time_s = fe.timestamp_s;
+    auto it = by_frame.find(fe.index);
+    if (it != by_frame.end()) {
+      const AnalysedFrame& f = frames.frames[it->second];
+      absl::Status st = placer.Convert(predictions[it->second], f.image_from_crop,
+                                       crops[it->second].cols, fe.width, fe.height, &fs);
+      if (st.ok()) {
+        ++found;
+      } else {
+        fs = motion::FrameSolve();  // marked lost, not filled with a broken pose
+        fs.time_s = fe.timestamp_s;
+      }
+    }
+    perf.frames.push_back(fs);
+  }
+  if (found == 0) {
+    return absl::FailedPreconditionError(absl::StrCat("no face to track in ", manifest.frames.size(), " frames"));
+  }
+  const double per_frame_ms = crops.empty() ? 0 : 1e3 * chain_s / crops.size();
+  return WriteSolve(options, ctx, head, std::move(perf),
+                    {{"frames", manifest.frames.size()},
+                     {"frames_with_face", found},
+                     {"regressor_chain_ms_per_frame", per_frame_ms},
+                     {"regressor_chain_frames_per_s", per_frame_ms > 0 ? 1e3 / per_frame_ms : 0.0},
+                     {"chain_batch", kBatch},
+                     {"model_resolution", seg_model->options().resolution}});
+}
+
 }  // namespace
 
 std::string EffectiveSolver(const v1::StageRequest& request) {
@@ -117,7 +252,7 @@ std::string EffectiveSolver(const v1::StageRequest& request) {
 }
 
 bool SolverAvailable(const std::string& solver) {
-  return solver == "landmarks" || solver == "inverse-rendering";
+  return solver == "landmarks" || solver == "inverse-rendering" || solver == "regressor";
 }
 
 absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& options,
@@ -155,6 +290,7 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   if (!SolverAvailable(solver)) {
     return absl::FailedPreconditionError(absl::StrCat("solver '", solver, "' not available in this build"));
   }
+  if (solver == "regressor") return SolveByRegressor(options, ctx);
   ASSIGN_OR_RETURN(media::FrameManifest manifest, JobManifest(ctx));
   ASSIGN_OR_RETURN(std::string analysis_key, ctx.Input("analyze.analysis"));
   ASSIGN_OR_RETURN(json analysis, GetJson(ctx.store, analysis_key));
@@ -233,25 +369,13 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   if (found == 0) {
     return absl::FailedPreconditionError(absl::StrCat("no face to track in ", n, " frames"));
   }
-  ASSIGN_OR_RETURN(std::string perf_json, motion::WritePerformanceJson(perf));
-  RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
-  const std::string perf_key = ctx.output_prefix() + "performance.json";
-  RETURN_IF_ERROR(ctx.store->Put(perf_key, perf_json).status());
-  const std::string report_key = ctx.output_prefix() + "report.json";
-  RETURN_IF_ERROR(PutJson(ctx.store, report_key,
-                          {{"solver", perf.solver},
-                           {"frames", n},
-                           {"frames_with_face", found},
-                           {"mean_landmark_rms_iod", rms_sum / found},
-                           {"mean_seg_loss_before", seg_model ? ir_loss_before / found : 0.0},
-                           {"mean_seg_loss_after", seg_model ? ir_loss_after / found : 0.0},
-                           {"frames_refined_by_inverse_rendering", ir_improved},
-                           {"fps", perf.fps},
-                           {"head", head.is_avatar ? "avatar" : "template"}}));
-  StageResult result;
-  result.outputs["performance"] = perf_key;
-  result.AddArtifact("solve/report.json", report_key, "application/json");
-  return result;
+  return WriteSolve(options, ctx, head, std::move(perf),
+                    {{"frames", n},
+                     {"frames_with_face", found},
+                     {"mean_fit_rms_iod", rms_sum / found},
+                     {"mean_seg_loss_before", seg_model ? ir_loss_before / found : 0.0},
+                     {"mean_seg_loss_after", seg_model ? ir_loss_after / found : 0.0},
+                     {"frames_refined_by_inverse_rendering", ir_improved}});
 }
 
 absl::StatusOr<StageResult> RunMotionExportStage(const MotionStageOptions& options,
@@ -344,6 +468,8 @@ void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* regi
                                  [options, fn](const StageContext& c) { return fn(options, c); }));
   };
   add("synth-dataset", &RunSynthDatasetStage);
+  add("refine", &RunRefineStage);
+  add("regress", &RunRegressStage);
   add("solve", &RunSolveStage);
   add("export", &RunMotionExportStage);
 }

@@ -1,12 +1,12 @@
 // Stages of the motion worker (issue #7, METHOD.md §7–9): "synth-dataset" (the random
-// segmentation set), "solve" (per-frame head pose + 52 ARKit weights) and "export" (animated
-// performance.glb, Live Link Face CSV, JSON curves, preview MP4). Solvers in this build:
-// "landmarks" (pose + weights fitted to the 68 landmarks; synth-dataset and train are skipped)
-// and "inverse-rendering" (METHOD.md §8: the segmentation deepfake D_S(E(I)) of each frame's
-// aligned crop, matched by the differentiable T_seg render from the landmark solve). The
-// regressor is not built yet: a job asking for it fails at synth-dataset with
-// FAILED_PRECONDITION "solver 'regressor' not available in this build" before anything
-// expensive runs.
+// segmentation set), "refine" (its contraction and expansion, §7.1–7.2, refine_stage.cc),
+// "regress" (the learned regressor of §9, regress_stage.cc), "solve"
+// (per-frame head pose + 52 ARKit weights) and "export" (animated performance.glb, Live Link
+// Face CSV, JSON curves, preview MP4). Solvers: "regressor" (default: MLPs on
+// e = E(D_S(E(crop)))), "inverse-rendering" (METHOD.md §8: the segmentation deepfake
+// D_S(E(I)) of each frame's aligned crop, matched by the differentiable T_seg render from
+// the landmark solve) and "landmarks" (pose + weights fitted to the 68 landmarks;
+// synth-dataset, train and regress are skipped).
 #ifndef AVATAR_SERVICES_MOTION_MOTION_STAGES_H_
 #define AVATAR_SERVICES_MOTION_MOTION_STAGES_H_
 
@@ -14,8 +14,10 @@
 
 #include "common/diffrender/inverse_render.h"
 #include "common/fit/expression_fit.h"
+#include "common/motion/dataset_expansion.h"
 #include "common/motion/preview_video.h"
 #include "common/motion/random_rig_set.h"
+#include "common/regress/regressor.h"
 #include "services/stage/stage.h"
 
 namespace avatar {
@@ -33,7 +35,23 @@ struct MotionStageOptions {
   motion::PreviewOptions preview;
   // Preview frames rendered per second of video at most (all frames below this rate).
   double preview_max_fps = 30;
+  // Contraction and expansion of the synthetic set for the regressor (METHOD.md §7.1–7.2).
+  motion::DatasetExpansionOptions expansion;
+  // The learned regressor (MotionOptions.regressor_steps overrides its step counts). One
+  // torch thread: its MLPs are too small to gain from two, and lose much when the cores are
+  // shared (common/regress/README.md).
+  regress::RegressorOptions regressor = [] {
+    regress::RegressorOptions o;
+    o.num_threads = 1;
+    return o;
+  }();
+  // Every this many usable frames one is kept out of the regressor's training; the solve
+  // report gives the landmark error on those frames separately (<= 1: none held out).
+  int regress_holdout_every = 10;
 };
+
+// Whether the usable_index-th usable frame is held out of the regressor's training.
+bool IsRegressHeldOut(int usable_index, int every);
 
 // The job's solver name with the default applied ("regressor").
 std::string EffectiveSolver(const v1::StageRequest& request);
@@ -44,6 +62,10 @@ void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* regi
 
 absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& options,
                                                  const StageContext& context);
+absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
+                                           const StageContext& context);
+absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
+                                            const StageContext& context);
 absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options,
                                           const StageContext& context);
 absl::StatusOr<StageResult> RunMotionExportStage(const MotionStageOptions& options,

@@ -1,8 +1,14 @@
 // API benchmarks over loopback against an in-process all-in-one server:
 //  - upload throughput (MB/s) streaming a 256 MiB file in 1 MiB chunks, 1 client and 4
 //    concurrent clients (bytes committed; finishing adds a hash+copy pass, reported apart);
-//  - GetJob latency p50/p99 with 1 and 100 concurrent clients.
-// Usage: api_bench [--runs=N]   (prints a table; medians over runs)
+//  - GetJob latency p50/p99 with 1 and 100 concurrent closed-loop clients (each sends its
+//    next call as soon as the last returns: the server's saturation throughput, and a
+//    latency that is queueing by Little's law);
+//  - GetJob latency p50/p99 with 100 open-loop pollers (each polls at a fixed rate from a
+//    random phase; latency counted from the scheduled send time, so a server falling behind
+//    shows up instead of slowing the pollers down: no coordinated omission).
+// Usage: api_bench [--runs=N] [--poll_hz=10,20,50] [--poll_seconds=5]
+//        (prints a table; medians over runs)
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -11,6 +17,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/match.h"
+#include "absl/strings/str_split.h"
 #include "tests/integration/test_server.h"
 
 using namespace avatar;
@@ -53,12 +60,57 @@ double StreamUpload(v1::AvatarService::Stub* stub, const std::string& chunk, int
   return s;
 }
 
+// 100 pollers at `hz` each for `seconds`; returns {p50, p99} in microseconds.
+std::pair<double, double> OpenLoopGetJob(const std::string& address, const std::string& job_id,
+                                         double hz, double seconds, unsigned seed) {
+  constexpr int kPollers = 100;
+  std::vector<std::vector<double>> lat(kPollers);
+  std::vector<std::thread> ts;
+  const auto start = Clock::now() + std::chrono::milliseconds(200);  // channels connect first
+  for (int c = 0; c < kPollers; ++c) {
+    ts.emplace_back([&, c] {
+      grpc::ChannelArguments args;
+      args.SetInt("avatar.bench.client", c);  // one connection per poller
+      auto stub = v1::AvatarService::NewStub(grpc::CreateCustomChannel(
+          address, grpc::InsecureChannelCredentials(), args));
+      std::mt19937 rng(seed * 1000 + c);
+      const double phase = std::uniform_real_distribution<double>(0, 1.0 / hz)(rng);
+      v1::GetJobRequest req;
+      req.set_job_id(job_id);
+      const int calls = static_cast<int>(seconds * hz);
+      for (int i = 0; i < calls; ++i) {
+        const auto due = start + std::chrono::duration_cast<Clock::duration>(
+                                     std::chrono::duration<double>(phase + i / hz));
+        std::this_thread::sleep_until(due);
+        grpc::ClientContext ctx;
+        v1::Job out;
+        if (!stub->GetJob(&ctx, req, &out).ok()) std::abort();
+        lat[c].push_back(std::chrono::duration<double, std::micro>(Clock::now() - due).count());
+      }
+    });
+  }
+  for (auto& t : ts) t.join();
+  std::vector<double> all;
+  for (auto& l : lat) all.insert(all.end(), l.begin() + std::min<size_t>(2, l.size()), l.end());
+  std::sort(all.begin(), all.end());
+  return {all[all.size() / 2], all[all.size() * 99 / 100]};
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int runs = 5;
+  std::vector<double> poll_hz = {10, 20, 50};
+  double poll_seconds = 5;
   for (int i = 1; i < argc; ++i) {
     if (absl::StartsWith(argv[i], "--runs=")) runs = std::atoi(argv[i] + 7);
+    if (absl::StartsWith(argv[i], "--poll_seconds=")) poll_seconds = std::atof(argv[i] + 15);
+    if (absl::StartsWith(argv[i], "--poll_hz=")) {
+      poll_hz.clear();
+      for (absl::string_view v : absl::StrSplit(argv[i] + 10, ',')) {
+        poll_hz.push_back(std::atof(std::string(v).c_str()));
+      }
+    }
   }
   ServerOptions o;
   o.max_upload_bytes = int64_t{8} << 30;
@@ -136,6 +188,16 @@ int main(int argc, char** argv) {
       }
       std::printf("GetJob  clients=%-3d  median p50 %.0f us  p99 %.0f us  %.0f calls/s\n", clients,
                   Median(p50s), Median(p99s), Median(qps));
+    }
+    for (double hz : poll_hz) {
+      std::vector<double> p50s, p99s;
+      for (int r = 0; r < runs; ++r) {
+        auto [p50, p99] = OpenLoopGetJob(qserver.address(), job->job_id(), hz, poll_seconds, r + 1);
+        p50s.push_back(p50);
+        p99s.push_back(p99);
+      }
+      std::printf("GetJob  100 pollers x %.0f Hz (%.0f calls/s offered)  median p50 %.0f us  p99 %.0f us\n",
+                  hz, 100 * hz, Median(p50s), Median(p99s));
     }
   }
   return 0;

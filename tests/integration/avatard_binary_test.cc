@@ -63,7 +63,9 @@ TEST(AvatardBinaryTest, SigtermMidStageThenResume) {
   ASSERT_NE(client, nullptr);
   auto video = client->Upload(LongClipPath());
   ASSERT_TRUE(video.ok()) << video.status();
-  auto job = client->TrackMotion(video->video_id(), "", v1::MotionOptions());
+  v1::MotionOptions mo;  // every frame: a long ingest to interrupt
+  mo.set_solver("landmarks");
+  auto job = client->TrackMotion(video->video_id(), "", mo);
   ASSERT_TRUE(job.ok());
   for (int i = 0; i < 1000; ++i) {
     auto j = client->GetJob(job->job_id());
@@ -80,13 +82,18 @@ TEST(AvatardBinaryTest, SigtermMidStageThenResume) {
   pid = StartAvatard(dir.path(), address);
   client = ConnectWhenReady(address);
   ASSERT_NE(client, nullptr);
-  auto done = client->Wait(job->job_id());
-  ASSERT_TRUE(done.ok()) << done.status();
-  EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED);
-  EXPECT_EQ(done->stages(0).attempts(), 2);
-  // This build's motion capture has only the landmark solver (the default is the regressor).
-  EXPECT_EQ(done->error_message(),
-            "solver 'regressor' not available in this build; use --solver=landmarks");
+  // The interrupted ingest runs again and finishes; the rest of the job is not the point.
+  v1::Job resumed;
+  for (int i = 0; i < 3000; ++i) {
+    auto j = client->GetJob(job->job_id());
+    ASSERT_TRUE(j.ok()) << j.status();
+    resumed = *j;
+    if (resumed.stages(0).state() == v1::STAGE_SUCCEEDED || resumed.state() == v1::FAILED) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(resumed.stages(0).state(), v1::STAGE_SUCCEEDED) << resumed.DebugString();
+  EXPECT_EQ(resumed.stages(0).attempts(), 2);
+  ASSERT_TRUE(client->CancelJob(job->job_id()).ok());
   kill(pid, SIGTERM);
   EXPECT_EQ(WaitExit(pid, kMaxShutdownSeconds), 0);
 }

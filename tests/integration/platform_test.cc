@@ -47,24 +47,6 @@ v1::Job PollJob(AvatarClient* client, const std::string& id,
   return job;
 }
 
-// TrackMotion with the default solver: this build has only the landmark solver, so the job
-// ends at synth-dataset with the exact FAILED_PRECONDITION, the later stages skipped.
-constexpr char kNoRegressor[] =
-    "solver 'regressor' not available in this build; use --solver=landmarks";
-
-void ExpectEndsAtUnavailableSolver(const v1::Job& job) {
-  ASSERT_EQ(job.state(), v1::FAILED) << job.DebugString();
-  EXPECT_EQ(job.error_code(), "FAILED_PRECONDITION");
-  EXPECT_EQ(job.error_message(), kNoRegressor);
-  const int at = StageIndex(job, "synth-dataset");
-  ASSERT_GE(at, 1);
-  for (int i = 0; i < at; ++i) EXPECT_EQ(job.stages(i).state(), v1::STAGE_SUCCEEDED);
-  EXPECT_EQ(job.stages(at).state(), v1::STAGE_FAILED);
-  for (int i = at + 1; i < job.stages_size(); ++i) {
-    EXPECT_EQ(job.stages(i).state(), v1::STAGE_SKIPPED) << job.stages(i).name();
-  }
-}
-
 bool HasArtifact(const v1::Job& job, const std::string& name) {
   for (const auto& a : job.artifacts()) {
     if (a.name() == name) return true;
@@ -289,7 +271,10 @@ TEST(PlatformTest, TrackMotionWithLandmarkSolver) {
   ASSERT_TRUE(client->Download(job->job_id(), "solve/report.json", out.path() + "/r.json").ok());
   auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
   EXPECT_EQ(report["frames_with_face"], 75);
-  EXPECT_LT(report["mean_landmark_rms_iod"].get<double>(), 0.06);
+  EXPECT_LT(report["mean_fit_rms_iod"].get<double>(), 0.06);
+  // The solver-independent metric agrees with the fitter's own on these frames.
+  EXPECT_EQ(report["landmark_rms_iod_frames"], 75);
+  EXPECT_LT(report["landmark_rms_iod"].get<double>(), 0.06);
 }
 
 TEST(PlatformTest, TrackMotionWithInverseRendering) {
@@ -324,16 +309,61 @@ TEST(PlatformTest, TrackMotionWithInverseRendering) {
   EXPECT_EQ((*vr)["issues"]["numErrors"], 0);
 }
 
-TEST(PlatformTest, TrackMotionDefaultSolverIsNotInThisBuild) {
+// The default solver (the learned regressor) end to end, sized so it runs in seconds: the
+// point is the path (refine, regress, solve on the regressor's own predictions), not quality.
+TEST(PlatformTest, TrackMotionWithRegressor) {
   TestServer server;
   auto client = server.NewClient();
   auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
   ASSERT_TRUE(video.ok()) << video.status();
-  auto job = client->TrackMotion(video->video_id(), "", v1::MotionOptions());
+  v1::MotionOptions mo;  // solver "" = the regressor
+  mo.set_extract_fps(5);
+  mo.set_synthetic_samples(60);
+  mo.set_train_steps(4);
+  mo.set_regressor_steps(40);
+  mo.set_temporal_smoothing_frames(2);
+  auto job = client->TrackMotion(video->video_id(), "", mo);
   ASSERT_TRUE(job.ok()) << job.status();
   auto done = client->Wait(job->job_id());
   ASSERT_TRUE(done.ok());
-  ExpectEndsAtUnavailableSolver(*done);
+  ASSERT_EQ(done->state(), v1::SUCCEEDED) << done->DebugString();
+  for (const char* stage : {"refine", "regress", "solve"}) {
+    const int at = StageIndex(*done, stage);
+    ASSERT_GE(at, 0) << stage;
+    EXPECT_EQ(done->stages(at).state(), v1::STAGE_SUCCEEDED) << stage;
+  }
+  TempDir out;
+  ASSERT_TRUE(client->Download(job->job_id(), "refine/report.json", out.path() + "/f.json").ok());
+  auto refine = nlohmann::json::parse(ReadFileOrDie(out.path() + "/f.json"));
+  EXPECT_EQ(refine["synthetic_in"], 60);
+  EXPECT_EQ(refine["dropped_synthetic"], 12);  // 20 % contraction
+  EXPECT_EQ(refine["real_gaps"], 3);           // 20 % of 15 frames
+  EXPECT_EQ(refine["synthetic_out"].get<int>(), 48 + refine["added"].get<int>());
+  ASSERT_TRUE(client->Download(job->job_id(), "regress/report.json", out.path() + "/g.json").ok());
+  auto regress = nlohmann::json::parse(ReadFileOrDie(out.path() + "/g.json"));
+  EXPECT_EQ(regress["synthetic_samples"], refine["synthetic_out"]);
+  EXPECT_EQ(regress["real_frames_trained"].get<int>() + regress["real_frames_held_out"].get<int>(), 15);
+  ASSERT_TRUE(client->Download(job->job_id(), "solve/report.json", out.path() + "/r.json").ok());
+  auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
+  EXPECT_EQ(report["solver"], "regressor");
+  EXPECT_EQ(report["frames"], 15);
+  EXPECT_EQ(report["frames_with_face"], 15);
+  EXPECT_GT(report["regressor_chain_frames_per_s"].get<double>(), 0);
+  EXPECT_EQ(report["temporal_smoothing_frames"], 2.0);
+  EXPECT_EQ(report["landmark_rms_iod_frames"], 15);  // every solve placed in front of the camera
+  EXPECT_EQ(report["held_out_frames"], regress["real_frames_held_out"]);
+  ASSERT_TRUE(client->Download(job->job_id(), "export/performance.json", out.path() + "/p.json").ok());
+  auto perf = nlohmann::json::parse(ReadFileOrDie(out.path() + "/p.json"));
+  ASSERT_EQ(perf["frames"].size(), 15u);
+  for (const auto& f : perf["frames"]) {
+    // A barely trained regressor still gives a head in front of the camera, facing it.
+    EXPECT_LT(std::abs(f["yaw_deg"].get<double>()), 60.0);
+    EXPECT_EQ(f["weights"].size(), 52u);
+  }
+  ASSERT_TRUE(client->Download(job->job_id(), "performance.glb", out.path() + "/p.glb").ok());
+  auto vr = gltf::RunGltfValidator(out.path() + "/p.glb");
+  ASSERT_TRUE(vr.ok()) << vr.status();
+  EXPECT_EQ((*vr)["issues"]["numErrors"], 0);
 }
 
 TEST(PlatformTest, TrackMotionWithoutFaceFails) {
@@ -417,7 +447,9 @@ TEST(PlatformTest, CoordinatorRestartResumesJob) {
     auto client = server.NewClient();
     auto video = client->Upload(LongClipPath());
     ASSERT_TRUE(video.ok()) << video.status();
-    auto job = client->TrackMotion(video->video_id(), "", v1::MotionOptions());
+    v1::MotionOptions mo;  // every frame: a long ingest to interrupt
+    mo.set_solver("landmarks");
+    auto job = client->TrackMotion(video->video_id(), "", mo);
     ASSERT_TRUE(job.ok());
     job_id = job->job_id();
     PollJob(client.get(), job_id, [](const v1::Job& j) {
@@ -426,11 +458,16 @@ TEST(PlatformTest, CoordinatorRestartResumesJob) {
   }
   server.Restart();  // SIGTERM-like shutdown mid-stage, then a new process on the same data
   auto client = server.NewClient();
+  // The interrupted ingest ran again and finished; the rest of the job is not the point.
+  v1::Job resumed = PollJob(client.get(), job_id, [](const v1::Job& j) {
+    return j.stages(0).state() == v1::STAGE_SUCCEEDED || j.state() == v1::FAILED;
+  });
+  EXPECT_EQ(resumed.stages(0).state(), v1::STAGE_SUCCEEDED) << resumed.DebugString();
+  EXPECT_EQ(resumed.stages(0).attempts(), 2);
+  ASSERT_TRUE(client->CancelJob(job_id).ok());
   auto done = client->Wait(job_id);
   ASSERT_TRUE(done.ok()) << done.status();
-  EXPECT_EQ(done->stages(0).state(), v1::STAGE_SUCCEEDED);
-  EXPECT_EQ(done->stages(0).attempts(), 2);
-  ExpectEndsAtUnavailableSolver(*done);
+  EXPECT_TRUE(done->state() == v1::CANCELLED || done->state() == v1::SUCCEEDED) << done->DebugString();
 }
 
 TEST(PlatformTest, IdempotencyKeyAndPaging) {

@@ -1,0 +1,91 @@
+// The regressor solver's per-frame inference chain (issue #7 goal: >= 30 frames/s at 128² on
+// 2 cores): e = E(D_S(E(crop))) with the deepfake, then the regressor's MLPs, on aligned
+// crops, as the solve stage runs it (SegmentationEmbeddings + Regressor::Predict). Weights
+// do not change the cost, so both models are freshly initialised / briefly trained.
+//
+//   regress_chain_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include <benchmark/benchmark.h>
+
+#include <map>
+#include <memory>
+
+#include "common/deepfake/model.h"
+#include "common/deepfake/trainer.h"
+#include "common/regress/regressor.h"
+#include "services/motion/regress_data.h"
+
+namespace avatar {
+namespace {
+
+std::vector<cv::Mat> RandomCrops(int n, int res) {
+  cv::RNG rng(1);
+  std::vector<cv::Mat> out;
+  for (int i = 0; i < n; ++i) {
+    cv::Mat m(res, res, CV_8UC3);
+    rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+    out.push_back(m);
+  }
+  return out;
+}
+
+const deepfake::DeepfakeModel& Model(int res) {
+  static auto* models = new std::map<int, std::unique_ptr<deepfake::DeepfakeModel>>;
+  auto& m = (*models)[res];
+  if (m == nullptr) {
+    deepfake::TrainOptions o;
+    o.model.resolution = res;
+    deepfake::TrainingData d;
+    d.a = RandomCrops(4, res);
+    d.b = RandomCrops(4, res);
+    auto trainer = deepfake::Trainer::Create(o, d);
+    if (!trainer.ok()) std::abort();
+    auto bytes = (*trainer)->ExportModel();
+    if (!bytes.ok()) std::abort();
+    auto model = deepfake::DeepfakeModel::FromBytes(*bytes, /*num_threads=*/0);
+    if (!model.ok()) std::abort();
+    m = *std::move(model);
+  }
+  return *m;
+}
+
+const regress::Regressor& Regressor(int dim) {
+  static auto* r = [dim] {
+    regress::Embeddings e = regress::Embeddings::Random(64, dim);
+    std::vector<regress::SyntheticExample> syn(64);
+    for (auto& s : syn) {
+      s.weights = Eigen::VectorXf::Constant(regress::kNumControls, 0.2f);
+      s.landmarks.setConstant(0.5f);
+    }
+    regress::RegressorOptions o;
+    o.stage1_steps = o.stage2_steps = 1;
+    o.stage3_steps = 0;
+    o.num_threads = 1;
+    auto trained = regress::Regressor::Train(e, syn, regress::Embeddings(0, dim), {}, o);
+    if (!trained.ok()) std::abort();
+    return trained->release();
+  }();
+  return *r;
+}
+
+// Args: resolution, batch. Frames/s = items_per_second.
+void BM_Chain(benchmark::State& state) {
+  const int res = static_cast<int>(state.range(0));
+  const int batch = static_cast<int>(state.range(1));
+  const deepfake::DeepfakeModel& model = Model(res);
+  const regress::Regressor& regressor = Regressor(model.options().latent_dim);
+  const std::vector<cv::Mat> crops = RandomCrops(batch, res);
+  for (auto _ : state) {
+    auto e = SegmentationEmbeddings(model, crops, batch);
+    if (!e.ok()) state.SkipWithError("embedding failed");
+    auto p = regressor.Predict(*e);
+    if (!p.ok()) state.SkipWithError("predict failed");
+    benchmark::DoNotOptimize(p->data());
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+}
+BENCHMARK(BM_Chain)->Args({64, 1})->Args({64, 32})->Args({128, 1})->Args({128, 32})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace avatar
+BENCHMARK_MAIN();

@@ -1,0 +1,103 @@
+// The data side of the learned regressor (METHOD.md §9) in a TrackMotion job: the synthetic
+// embedding e = E(D_S(E(I))) of aligned crops, training labels seen from the aligned crop's
+// camera (pose, normalised landmarks), and a prediction turned back into a frame's head pose
+// (rotation from the regressor, translation from its own landmarks).
+#ifndef AVATAR_SERVICES_MOTION_REGRESS_DATA_H_
+#define AVATAR_SERVICES_MOTION_REGRESS_DATA_H_
+
+#include <array>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "absl/status/statusor.h"
+#include "common/deepfake/model.h"
+#include "common/face/aligned_crop.h"
+#include "common/fit/rigid_fit.h"
+#include "common/head/head_mesh.h"
+#include "common/motion/performance.h"
+#include "common/motion/segset_dataset.h"
+#include "common/objstore/object_store.h"
+#include "common/util/cancel.h"
+#include "common/regress/regressor.h"
+#include "common/rig/rig.h"
+
+namespace avatar {
+
+// e = E(D_S(E(I))) for each crop (any size; resized to the model's resolution): the real
+// frame is first translated into the segmentation domain, whose latent is what both
+// training sets share. Batches of batch_size.
+absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::DeepfakeModel& model,
+                                                           const std::vector<cv::Mat>& crops,
+                                                           int batch_size = 32);
+
+// The aligned crop's in-plane rotation as a camera rotation: crop_cam_from_head =
+// CropRotation(image_from_crop) * cam_from_head (motion_stages' CropCamera uses the same).
+Eigen::Matrix3d CropRotation(const face::Similarity2d& image_from_crop);
+
+// Pose label of a head whose cam_from_head rotation is known, as the aligned crop's camera
+// sees it (performance convention: pitch/yaw/roll of parent_from_head).
+void CropPose(const Eigen::Matrix3d& cam_from_head, const face::Similarity2d& image_from_crop,
+              double* pitch_deg, double* yaw_deg, double* roll_deg);
+
+// Image-pixel landmarks -> crop coordinates normalised to [0, 1] ((x + 0.5) / crop_px).
+template <typename Points>
+regress::NormalizedLandmarks CropLandmarks(const Points& image_px,
+                                           const face::Similarity2d& image_from_crop,
+                                           int crop_px) {
+  const face::Similarity2d crop_from_image = face::Invert(image_from_crop);
+  regress::NormalizedLandmarks out;
+  for (int k = 0; k < regress::kNumLandmarks; ++k) {
+    const Eigen::Vector2d p(image_px[k][0], image_px[k][1]);
+    const Eigen::Vector2d c = crop_from_image.leftCols<2>() * p + crop_from_image.col(2);
+    out(k, 0) = static_cast<float>((c.x() + 0.5) / crop_px);
+    out(k, 1) = static_cast<float>((c.y() + 0.5) / crop_px);
+  }
+  return out;
+}
+
+// A synthetic sample aligned exactly like the real crops (the similarity that takes its
+// projected landmarks onto the head face template, as the train stage aligns them), with
+// its regressor labels: pose seen from the crop camera, weights, landmarks in the crop.
+struct AlignedSynthetic {
+  cv::Mat crop;  // 8-bit BGR, crop_px square
+  regress::SyntheticExample label;
+};
+absl::StatusOr<AlignedSynthetic> AlignSynthetic(const cv::Mat& image_bgr,
+                                                const std::vector<render::ProjectedLandmark>& landmarks,
+                                                const Eigen::Matrix3d& cam_from_head,
+                                                const Eigen::VectorXf& weights,
+                                                const face::FaceTemplate& tmpl, int crop_px);
+// Every sample of a stored segmentation set (images read from the store).
+absl::StatusOr<std::vector<AlignedSynthetic>> AlignSegSet(ObjectStore* store,
+                                                          const motion::SegSetDataset& dataset,
+                                                          int crop_px,
+                                                          const CancelToken* cancel = nullptr);
+
+// Turns predictions for frames into frame solves. Holds the rig and marker tables.
+class PredictionToFrame {
+ public:
+  // mesh and rig must outlive this object.
+  static absl::StatusOr<PredictionToFrame> Create(const head::HeadMesh& mesh, const rig::Rig& rig,
+                                                  double fov_x_deg);
+  // The frame's cam_from_head: rotation = the prediction in the crop camera, rotated back
+  // into the frame's camera (in-plane crop rotation, then the off-axis ray to the head);
+  // translation = least squares of the predicted rigid landmarks (mapped to image pixels)
+  // under that rotation. Fills pose + weights of *out (face_found = true).
+  absl::Status Convert(const regress::Prediction& prediction,
+                       const face::Similarity2d& image_from_crop, int crop_px, int width,
+                       int height, motion::FrameSolve* out) const;
+
+ private:
+  PredictionToFrame(const head::HeadMesh& mesh, const rig::Rig& rig, double fov_x_deg);
+  const head::HeadMesh* mesh_;
+  const rig::Rig* rig_;
+  double fov_x_deg_;
+  fit::RigidFitContext context_;
+};
+
+}  // namespace avatar
+
+#endif  // AVATAR_SERVICES_MOTION_REGRESS_DATA_H_

@@ -1,0 +1,149 @@
+#include "services/motion/regress_data.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "common/head/landmarks68.h"
+#include "common/head/template_head.h"
+#include "common/motion/random_rig_set.h"
+#include "common/render/camera.h"
+#include "common/rig/arkit.h"
+#include "services/motion/motion_head.h"
+
+namespace avatar {
+namespace {
+
+constexpr double kAngleTolDeg = 0.05;
+constexpr double kTranslationTolM = 5e-4;
+
+face::Similarity2d Similarity(double scale, double angle_deg, double tx, double ty) {
+  const double a = angle_deg * M_PI / 180;
+  face::Similarity2d s;
+  s << scale * std::cos(a), -scale * std::sin(a), tx, scale * std::sin(a), scale * std::cos(a), ty;
+  return s;
+}
+
+motion::FrameSolve Pose(double pitch, double yaw, double roll, Eigen::Vector3d t = {0, 0, -0.6}) {
+  motion::FrameSolve f;
+  f.pitch_deg = pitch;
+  f.yaw_deg = yaw;
+  f.roll_deg = roll;
+  f.translation_m = t;
+  return f;
+}
+
+TEST(CropPoseTest, IdentityCropKeepsThePose) {
+  const face::Similarity2d identity = Similarity(1, 0, 0, 0);
+  double p, y, r;
+  CropPose(CameraFromPose(Pose(7, -25, 4)).linear(), identity, &p, &y, &r);
+  EXPECT_NEAR(p, 7, 1e-9);
+  EXPECT_NEAR(y, -25, 1e-9);
+  EXPECT_NEAR(r, 4, 1e-9);
+}
+
+TEST(CropPoseTest, ACropTurnedInPlaneTakesOutTheRoll) {
+  // A frontal head rolled by 12°: the crop that undoes the image rotation sees no roll.
+  const motion::FrameSolve rolled = Pose(0, 0, 12);
+  double p, y, r;
+  for (double crop_deg : {12.0, -12.0}) {
+    CropPose(CameraFromPose(rolled).linear(), Similarity(2.0, crop_deg, 30, 40), &p, &y, &r);
+    EXPECT_NEAR(p, 0, 1e-6);
+    EXPECT_NEAR(y, 0, 1e-6);
+    if (std::abs(r) < 1e-6) return;  // one of the two signs is the undoing one
+  }
+  ADD_FAILURE() << "neither crop rotation removed the 12° roll (last roll " << r << ")";
+}
+
+// The synthetic set's labels rely on its cameras reading back as the sampled angles in the
+// performance convention (PoseFromCamera), the same convention the solves use.
+TEST(CropPoseTest, SyntheticCamerasReadBackAsTheirSampledPose) {
+  auto mesh = head::LoadTemplateHead();
+  ASSERT_TRUE(mesh.ok());
+  auto rig = rig::BuildArkitRig(*mesh);
+  ASSERT_TRUE(rig.ok());
+  auto renderer = motion::PosedHeadRenderer::Create(*mesh, *rig, 64, 18, 0.8);
+  ASSERT_TRUE(renderer.ok()) << renderer.status();
+  motion::RigSample params;
+  params.pitch_deg = -8;
+  params.yaw_deg = 35;
+  params.roll_deg = 5;
+  params.weights = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  motion::SegSample out;
+  ASSERT_TRUE((*renderer)->Render(params, {}, &out).ok());
+  motion::FrameSolve got;
+  PoseFromCamera(out.camera.cam_from_world, &got);
+  EXPECT_NEAR(got.pitch_deg, params.pitch_deg, 1e-3);
+  EXPECT_NEAR(got.yaw_deg, params.yaw_deg, 1e-3);
+  EXPECT_NEAR(got.roll_deg, params.roll_deg, 1e-3);
+}
+
+TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
+  auto mesh = head::LoadTemplateHead();
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  auto rig = rig::BuildArkitRig(*mesh);
+  ASSERT_TRUE(rig.ok()) << rig.status();
+  constexpr double kFov = 40;
+  constexpr int kW = 640, kH = 480;
+  auto placer = PredictionToFrame::Create(*mesh, *rig, kFov);
+  ASSERT_TRUE(placer.ok()) << placer.status();
+
+  Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  w[rig::kJawOpen] = 0.3f;
+  w[rig::kMouthSmileLeft] = 0.5f;
+  Eigen::Matrix3Xf posed;
+  ASSERT_TRUE(rig::EvaluateRig(*rig, w, &posed).ok());
+  // Off the optical axis, so the ray correction matters.
+  const motion::FrameSolve truth = Pose(6, 22, -3, {0.07, -0.04, -0.55});
+  const Eigen::Isometry3d cam_from_head = CameraFromPose(truth);
+  const render::Camera cam = render::Camera::FromFov(kW, kH, kFov, cam_from_head);
+  std::array<Eigen::Vector2d, regress::kNumLandmarks> px;
+  const auto& frontal = head::FrontalLandmarks68();
+  for (int k = 0; k < regress::kNumLandmarks; ++k) {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int j = 0; j < 3; ++j) x += frontal[k].weight[j] * posed.col(frontal[k].vertex[j]).cast<double>();
+    px[k] = cam.ProjectCam(cam_from_head * x);
+  }
+  const face::Similarity2d image_from_crop = Similarity(1.7, 8, 210, 90);
+  constexpr int kCropPx = 128;
+  regress::Prediction pred;
+  pred.weights = w;
+  pred.landmarks = CropLandmarks(px, image_from_crop, kCropPx);
+  // What a crop of an off-axis head looks like: the rotation relative to the ray to it.
+  const Eigen::Matrix3d ray =
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), cam_from_head.translation().normalized())
+          .toRotationMatrix();
+  CropPose(ray.transpose() * cam_from_head.linear(), image_from_crop, &pred.pitch_deg, &pred.yaw_deg,
+           &pred.roll_deg);
+
+  motion::FrameSolve got;
+  ASSERT_TRUE(placer->Convert(pred, image_from_crop, kCropPx, kW, kH, &got).ok());
+  EXPECT_TRUE(got.face_found);
+  EXPECT_NEAR(got.pitch_deg, truth.pitch_deg, kAngleTolDeg);
+  EXPECT_NEAR(got.yaw_deg, truth.yaw_deg, kAngleTolDeg);
+  EXPECT_NEAR(got.roll_deg, truth.roll_deg, kAngleTolDeg);
+  EXPECT_LT((got.translation_m - truth.translation_m).norm(), kTranslationTolM);
+  EXPECT_NEAR(got.weights[rig::kJawOpen], 0.3f, 1e-6);
+}
+
+TEST(PredictionToFrameTest, RejectsBadInput) {
+  auto mesh = head::LoadTemplateHead();
+  ASSERT_TRUE(mesh.ok());
+  auto rig = rig::BuildArkitRig(*mesh);
+  ASSERT_TRUE(rig.ok());
+  auto bad_fov = PredictionToFrame::Create(*mesh, *rig, 0);
+  EXPECT_EQ(bad_fov.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad_fov.status().message().find("fov_x_deg"), std::string::npos);
+  auto placer = PredictionToFrame::Create(*mesh, *rig, 40);
+  ASSERT_TRUE(placer.ok());
+  regress::Prediction pred;
+  pred.weights = Eigen::VectorXf::Zero(5);
+  pred.landmarks.setConstant(0.5f);
+  motion::FrameSolve out;
+  absl::Status st = placer->Convert(pred, Similarity(1, 0, 0, 0), 128, 640, 480, &out);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("5 weights"), std::string::npos) << st;
+}
+
+}  // namespace
+}  // namespace avatar
