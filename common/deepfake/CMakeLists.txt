@@ -3,7 +3,7 @@
 # the public headers (options.h, trainer.h, model.h, latent_analysis.h) are torch-free.
 avatar_library(avatar_deepfake
   SRCS options.cc networks.cc ops.cc storage_io.cc trainer.cc model.cc latent_analysis.cc
-  DEPS avatar_util avatar_torch ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor
+  DEPS avatar_util avatar_torch avatar_torch_util ${OpenCV_LIBS} Eigen3::Eigen absl::status absl::statusor
        absl::strings absl::str_format absl::time)
 
 avatar_test(deepfake_ops_test SRCS ops_test.cc DEPS avatar_deepfake TIMEOUT 120)

@@ -32,6 +32,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "common/deepfake/options.h"
+#include "common/util/torch_util.h"
 #include "common/util/cancel.h"
 
 namespace avatar::deepfake {
@@ -128,14 +129,6 @@ absl::StatusOr<ModelOptions> ReadModelOptions(torch::serialize::InputArchive& ar
 // Loads weights saved by Networks::Save into nets (built from the same options).
 void LoadNetworkWeights(torch::serialize::InputArchive& archive, Networks& nets);
 
-// Serialises an archive to bytes / parses bytes into one (torch's zip/pickle format).
-std::string ArchiveToBytes(torch::serialize::OutputArchive& archive);
-void ArchiveFromBytes(const std::string& bytes, torch::serialize::InputArchive& archive);
-
-// Runs fn, converting torch/std exceptions into a Status with context.
-absl::Status TorchCall(const char* context, const std::function<void()>& fn);
-
-void SetTorchThreads(int num_threads);
 
 }  // namespace avatar::deepfake
 

@@ -3,7 +3,7 @@
 # <torch/torch.h>; the public header regressor.h is torch-free.
 avatar_library(avatar_regress
   SRCS options.cc networks.cc train.cc regressor.cc
-  DEPS avatar_util avatar_torch Eigen3::Eigen absl::status absl::statusor absl::strings
+  DEPS avatar_util avatar_torch avatar_torch_util Eigen3::Eigen absl::status absl::statusor absl::strings
        absl::str_format)
 
 avatar_test(regress_regressor_test SRCS regressor_test.cc DEPS avatar_regress TIMEOUT 120)

@@ -20,6 +20,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "common/regress/regressor.h"
+#include "common/util/torch_util.h"
 
 namespace avatar::regress {
 
@@ -73,13 +74,6 @@ struct Networks {
 // Reads what Networks::Save wrote; INVALID_ARGUMENT for anything else. Throws only from torch.
 absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputArchive& archive);
 
-std::string ArchiveToBytes(torch::serialize::OutputArchive& archive);
-
-// Runs fn, converting torch/std exceptions into an INTERNAL status with context.
-absl::Status TorchCall(const char* context, const std::function<void()>& fn);
-
-// torch intra-op threads for the calling thread (0 = all cores).
-void SetTorchThreads(int num_threads);
 
 }  // namespace avatar::regress
 

@@ -4,3 +4,6 @@ avatar_library(avatar_util
        OpenSSL::Crypto)
 
 avatar_test(util_test SRCS util_test.cc DEPS avatar_util)
+
+# libtorch glue for common/deepfake and common/regress (the only users of torch).
+avatar_library(avatar_torch_util SRCS torch_util.cc DEPS avatar_torch absl::status absl::strings)
