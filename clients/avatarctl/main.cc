@@ -99,7 +99,7 @@ std::vector<CommandDef> Commands() {
   commands.push_back(
       {"track",
        "track VIDEO [--avatar ID] [-o performance.glb] [--solver S] [--extract_fps F] "
-       "[--synthetic_samples N] [--train_steps N] [--regressor_steps N] [--smooth FRAMES]\n"
+       "[--synthetic_samples N] [--train_steps N] [--regressor_steps N] [--smooth SIGMA_FRAMES]\n"
        "       [--detach] [--idempotency_key K]",
        "Motion capture of one video (a file, uploaded first, or an uploaded video id) on\n"
        "an avatar (default: the template head). Waits and downloads performance.glb to -o;\n"
@@ -107,8 +107,8 @@ std::vector<CommandDef> Commands() {
        "(default: MLPs on the segmentation deepfake's latents, METHOD.md §9),\n"
        "inverse-rendering (segmentation deepfake + differentiable rendering) or landmarks\n"
        "(fit to the 68 detected landmarks; fastest). --synthetic_samples, --train_steps and\n"
-       "--regressor_steps size the learned solvers; --smooth F smooths the curves over ~F\n"
-       "frames (default 0: off).",
+       "--regressor_steps size the learned solvers; --smooth S smooths the curves with a\n"
+       "zero-phase Gaussian of sigma S frames (default 0: off; 1 suits 25-30 fps).",
        {{"avatar", "o", "solver", "extract_fps", "synthetic_samples", "train_steps",
          "regressor_steps", "smooth", "idempotency_key"},
         {"detach"}},

@@ -15,3 +15,7 @@ avatar_test(motion_regress_data_test SRCS regress_data_test.cc DEPS avatar_motio
 
 # The regressor solver's inference chain E, D_S, E, MLPs per frame (issue #7's >= 30 fps goal).
 avatar_benchmark(regress_chain_bench SRCS regress_chain_bench.cc DEPS avatar_motion)
+
+# Re-runs regress + solve of a finished regressor job with other regressor options.
+add_executable(motion_rerun motion_rerun_main.cc)
+target_link_libraries(motion_rerun PRIVATE avatar_motion absl::flags absl::flags_parse)

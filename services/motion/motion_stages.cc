@@ -192,7 +192,10 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     crops.push_back(img);
   }
   ctx.Report(0.1, absl::StrCat(crops.size(), " aligned crops loaded"));
-  constexpr int kBatch = 32;
+  // About 64K pixels per batch (128²: 4, 64²: 16): larger batches spill the convolutions'
+  // activations out of cache and run slower per frame (regress_chain_bench).
+  const int res = seg_model->options().resolution;
+  const int kBatch = std::clamp(65536 / (res * res), 1, 32);
   std::vector<regress::Prediction> predictions;
   double chain_s = 0;
   for (size_t i = 0; i < crops.size(); i += kBatch) {
@@ -241,7 +244,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"regressor_chain_ms_per_frame", per_frame_ms},
                      {"regressor_chain_frames_per_s", per_frame_ms > 0 ? 1e3 / per_frame_ms : 0.0},
                      {"chain_batch", kBatch},
-                     {"model_resolution", seg_model->options().resolution}});
+                     {"model_resolution", res}});
 }
 
 }  // namespace

@@ -40,9 +40,14 @@ struct MotionStageOptions {
   // The learned regressor (MotionOptions.regressor_steps overrides its step counts). One
   // torch thread: its MLPs are too small to gain from two, and lose much when the cores are
   // shared (common/regress/README.md).
+  // The stage-3 real-frame hinge weighs 50x with delta 0.003: on motion_eval's synthetic
+  // clip (docs/PERFORMANCE.md) the library defaults (1x, 0.01) left a 16° yaw bias on real
+  // crops; these gave the lowest held-out landmark error of the settings tried.
   regress::RegressorOptions regressor = [] {
     regress::RegressorOptions o;
     o.num_threads = 1;
+    o.real_landmark_weight = 50;
+    o.landmark_delta = 0.003;
     return o;
   }();
   // Every this many usable frames one is kept out of the regressor's training; the solve

@@ -83,7 +83,7 @@ void BM_Chain(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * batch);
 }
-BENCHMARK(BM_Chain)->Args({64, 1})->Args({64, 32})->Args({128, 1})->Args({128, 32})
+BENCHMARK(BM_Chain)->Args({64, 1})->Args({64, 8})->Args({64, 16})->Args({64, 32})->Args({128, 1})->Args({128, 4})->Args({128, 8})->Args({128, 16})->Args({128, 32})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
