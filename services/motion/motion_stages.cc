@@ -185,12 +185,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                    PredictionToFrame::Create(head.mesh, head.rig, options.landmark_fit.rigid.fov_x_deg));
 
   // Crops first (decoding PNGs is not part of the regressor's chain), then the timed chain.
-  std::vector<cv::Mat> crops;
-  for (const AnalysedFrame& f : frames.frames) {
-    RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
-    ASSIGN_OR_RETURN(cv::Mat img, GetImage(ctx.store, f.crop_key));
-    crops.push_back(img);
-  }
+  ASSIGN_OR_RETURN(std::vector<cv::Mat> crops, ReadFrameCrops(ctx.store, frames, ctx.cancel));
   ctx.Report(0.1, absl::StrCat(crops.size(), " aligned crops loaded"));
   // About 64K pixels per batch (128²: 4, 64²: 16): larger batches spill the convolutions'
   // activations out of cache and run slower per frame (regress_chain_bench).

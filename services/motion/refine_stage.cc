@@ -66,6 +66,15 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
   const int res = model->options().resolution;
   ASSIGN_OR_RETURN(motion::SegSetDataset ds, motion::ReadSegSetManifest(ctx.store, segset_prefix));
   ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
+  // Only the frames the regressor trains on: its held-out frames stay unseen here too (a
+  // gap solve of one would leak it into the training set).
+  std::vector<AnalysedFrame> training;
+  for (size_t i = 0; i < frames.frames.size(); ++i) {
+    if (!IsRegressHeldOut(static_cast<int>(i), options.regress_holdout_every)) {
+      training.push_back(std::move(frames.frames[i]));
+    }
+  }
+  frames.frames = std::move(training);
   const int n_synth = static_cast<int>(ds.samples.size());
   const int n_real = static_cast<int>(frames.frames.size());
   const int k = std::min(eo.knn, std::min(n_synth, n_real) - 1);
@@ -78,13 +87,9 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
 
   // Latents E(I) of both sets, aligned the same way the deepfake was trained.
   ASSIGN_OR_RETURN(std::vector<AlignedSynthetic> aligned, AlignSegSet(ctx.store, ds, res, ctx.cancel));
-  std::vector<cv::Mat> synth_crops, real_crops;
+  std::vector<cv::Mat> synth_crops;
   for (const AlignedSynthetic& a : aligned) synth_crops.push_back(a.crop);
-  for (const AnalysedFrame& f : frames.frames) {
-    RETURN_IF_ERROR(CheckCancel(ctx));
-    ASSIGN_OR_RETURN(cv::Mat img, GetImage(ctx.store, f.crop_key));
-    real_crops.push_back(img);
-  }
+  ASSIGN_OR_RETURN(std::vector<cv::Mat> real_crops, ReadFrameCrops(ctx.store, frames, ctx.cancel));
   ctx.Report(0.1, "encoding both sets");
   ASSIGN_OR_RETURN(deepfake::Latents synth_latents, model->Encode(synth_crops));
   ASSIGN_OR_RETURN(deepfake::Latents real_latents, model->Encode(real_crops));
@@ -175,7 +180,7 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
   const std::string report_key = ctx.output_prefix() + "report.json";
   RETURN_IF_ERROR(PutJson(ctx.store, report_key,
                           {{"synthetic_in", n_synth},
-                           {"real_frames", n_real},
+                           {"real_frames", n_real},  // the regressor's training frames
                            {"knn", k},
                            {"contraction_percent", eo.contraction_percent},
                            {"dropped_synthetic", dropped.size()},

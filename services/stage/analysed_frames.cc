@@ -102,4 +102,15 @@ absl::StatusOr<AnalysedFrameSet> ReadAnalysedFrames(ObjectStore* store, const st
   return set;
 }
 
+absl::StatusOr<std::vector<cv::Mat>> ReadFrameCrops(ObjectStore* store, const AnalysedFrameSet& set,
+                                                    const CancelToken* cancel) {
+  std::vector<cv::Mat> out;
+  for (const AnalysedFrame& f : set.frames) {
+    if (cancel != nullptr) RETURN_IF_ERROR(cancel->Check());
+    ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, f.crop_key));
+    out.push_back(std::move(img));
+  }
+  return out;
+}
+
 }  // namespace avatar

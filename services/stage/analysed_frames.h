@@ -13,6 +13,8 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "common/objstore/object_store.h"
+#include "common/util/cancel.h"
+#include "opencv2/core.hpp"
 
 namespace avatar {
 
@@ -52,6 +54,11 @@ absl::Status WriteAnalysedFrames(ObjectStore* store, const std::string& key,
                                  const AnalysedFrameSet& set);
 // DATA_LOSS when the object is not an analysed-frame set.
 absl::StatusOr<AnalysedFrameSet> ReadAnalysedFrames(ObjectStore* store, const std::string& key);
+
+// Every frame's aligned crop (8-bit BGR, the set's crop_px), in the set's order; CANCELLED
+// between frames.
+absl::StatusOr<std::vector<cv::Mat>> ReadFrameCrops(ObjectStore* store, const AnalysedFrameSet& set,
+                                                    const CancelToken* cancel = nullptr);
 
 }  // namespace avatar
 

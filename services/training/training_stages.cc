@@ -87,12 +87,8 @@ absl::StatusOr<std::vector<cv::Mat>> LoadSegmentations(ObjectStore* store,
 absl::StatusOr<std::vector<cv::Mat>> LoadFrameCrops(ObjectStore* store, const std::string& key,
                                                     int resolution) {
   ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(store, key));
-  std::vector<cv::Mat> out;
-  for (const AnalysedFrame& f : set.frames) {
-    ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, f.crop_key));
-    cv::resize(img, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
-    out.push_back(img);
-  }
+  ASSIGN_OR_RETURN(std::vector<cv::Mat> out, ReadFrameCrops(store, set));
+  for (cv::Mat& img : out) cv::resize(img, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
   return out;
 }
 
