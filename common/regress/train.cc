@@ -112,6 +112,12 @@ class Runner {
                           torch::TensorOptions().dtype(torch::kLong));
   }
 
+  // L_P, L_J, L_W of the synthetic rows i.
+  Supervised SupervisedBatch(const torch::Tensor& i) {
+    return SupervisedLosses(nets_, d_.synthetic_e.index_select(0, i), d_.pose.index_select(0, i),
+                            d_.jaw.index_select(0, i), d_.expression.index_select(0, i));
+  }
+
   // Cancellation and progress before each step.
   absl::Status Tick(int stage, int step, int stage_steps, double last_loss) {
     if (cancel_ != nullptr && cancel_->cancelled()) {
@@ -135,10 +141,7 @@ class Runner {
     for (int step = 0; step < o_.stage1_steps; ++step) {
       if (absl::Status s = Tick(1, step, o_.stage1_steps, last); !s.ok()) return s;
       const torch::Tensor i = Sample(d_.synthetic_e.size(0));
-      const Supervised sup = SupervisedLosses(nets_, d_.synthetic_e.index_select(0, i),
-                                              d_.pose.index_select(0, i),
-                                              d_.jaw.index_select(0, i),
-                                              d_.expression.index_select(0, i));
+      const Supervised sup = SupervisedBatch(i);
       const torch::Tensor loss = sup.pose + sup.jaw + sup.expression;
       adam.zero_grad();
       loss.backward();
@@ -206,10 +209,7 @@ class Runner {
     for (int step = 0; step < o_.stage3_steps; ++step) {
       if (absl::Status s = Tick(3, step, o_.stage3_steps, last); !s.ok()) return s;
       const torch::Tensor i = Sample(d_.synthetic_e.size(0));
-      const Supervised sup = SupervisedLosses(nets_, d_.synthetic_e.index_select(0, i),
-                                              d_.pose.index_select(0, i),
-                                              d_.jaw.index_select(0, i),
-                                              d_.expression.index_select(0, i));
+      const Supervised sup = SupervisedBatch(i);
       const torch::Tensor hs =
           Hinge(nets_.Landmarks(sup.p_hat, sup.j_hat, sup.w_hat),
                 d_.synthetic_m.index_select(0, i), o_.landmark_delta);

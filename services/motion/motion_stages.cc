@@ -117,8 +117,8 @@ void ApplyInverseRendering(const diffrender::FrameSolve& ir, motion::FrameSolve*
 // The solve stage's outputs: performance.json and report.json (`report` plus the fields
 // every solver shares).
 absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const StageContext& ctx,
-                                       const MotionHead& head, motion::Performance perf,
-                                       json report) {
+                                       const MotionHead& head, const media::FrameManifest& manifest,
+                                       motion::Performance perf, json report) {
   const double smoothing = ctx.request->motion_options().temporal_smoothing_frames();
   if (smoothing > 0) {
     RETURN_IF_ERROR(motion::SmoothPerformance(&perf, motion::TemporalFilterOptions::Uniform(smoothing)));
@@ -132,7 +132,6 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
                    motion::LandmarkReprojector::Create(head.mesh, head.rig));
   std::map<int, size_t> usable;
   for (size_t k = 0; k < frames.frames.size(); ++k) usable[frames.frames[k].frame] = k;
-  ASSIGN_OR_RETURN(media::FrameManifest manifest, JobManifest(ctx));
   double all_sum = 0, held_sum = 0;
   int all_n = 0, held_n = 0;
   for (size_t i = 0; i < perf.frames.size() && i < manifest.frames.size(); ++i) {
@@ -233,7 +232,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     return absl::FailedPreconditionError(absl::StrCat("no face to track in ", manifest.frames.size(), " frames"));
   }
   const double per_frame_ms = crops.empty() ? 0 : 1e3 * chain_s / crops.size();
-  return WriteSolve(options, ctx, head, std::move(perf),
+  return WriteSolve(options, ctx, head, manifest, std::move(perf),
                     {{"frames", manifest.frames.size()},
                      {"frames_with_face", found},
                      {"regressor_chain_ms_per_frame", per_frame_ms},
@@ -367,7 +366,7 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   if (found == 0) {
     return absl::FailedPreconditionError(absl::StrCat("no face to track in ", n, " frames"));
   }
-  return WriteSolve(options, ctx, head, std::move(perf),
+  return WriteSolve(options, ctx, head, manifest, std::move(perf),
                     {{"frames", n},
                      {"frames_with_face", found},
                      {"mean_fit_rms_iod", rms_sum / found},
