@@ -59,7 +59,7 @@ absl::StatusOr<TokenAuthenticator> TokenAuthenticator::FromFile(const std::strin
 }
 
 absl::StatusOr<std::string> TokenAuthenticator::Authenticate(
-    const grpc::ServerContext& context) const {
+    const grpc::ServerContextBase& context) const {
   if (!enabled()) return std::string("default");
   const auto& md = context.client_metadata();
   auto it = md.find("authorization");

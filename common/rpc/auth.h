@@ -24,7 +24,7 @@ class TokenAuthenticator {
 
   bool enabled() const { return !tenants_.empty(); }
   // UNAUTHENTICATED when the token is missing or unknown.
-  absl::StatusOr<std::string> Authenticate(const grpc::ServerContext& context) const;
+  absl::StatusOr<std::string> Authenticate(const grpc::ServerContextBase& context) const;
 
  private:
   std::map<std::string, std::string> tenants_;  // token -> tenant

@@ -55,10 +55,14 @@ grpc::Status AvatarServiceImpl::TrackMotion(grpc::ServerContext* ctx,
   return Reply(coordinator_->TrackMotion(tenant, *req), resp);
 }
 
-grpc::Status AvatarServiceImpl::GetJob(grpc::ServerContext* ctx, const v1::GetJobRequest* req,
-                                       v1::Job* resp) {
-  AVATAR_AUTHENTICATE(ctx, tenant);
-  return Reply(coordinator_->GetJob(tenant, req->job_id()), resp);
+grpc::ServerUnaryReactor* AvatarServiceImpl::GetJob(grpc::CallbackServerContext* ctx,
+                                                    const v1::GetJobRequest* req,
+                                                    v1::Job* resp) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  auto tenant = auth_.Authenticate(*ctx);
+  reactor->Finish(tenant.ok() ? Reply(coordinator_->GetJob(*tenant, req->job_id()), resp)
+                              : ToGrpcStatus(tenant.status()));
+  return reactor;
 }
 
 grpc::Status AvatarServiceImpl::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,

@@ -10,7 +10,11 @@
 
 namespace avatar {
 
-class AvatarServiceImpl final : public v1::AvatarService::Service {
+// GetJob, the call clients poll, runs on the callback API: it answers from the
+// coordinator's in-memory job cache on gRPC's own polling thread, without the sync server's
+// hand-off to a worker thread. Every other method blocks (store I/O, streams) and stays sync.
+class AvatarServiceImpl final : public v1::AvatarService::WithCallbackMethod_GetJob<
+                                    v1::AvatarService::Service> {
  public:
   AvatarServiceImpl(Coordinator* coordinator, UploadManager* uploads, ObjectStore* objects,
                     TokenAuthenticator auth)
@@ -27,8 +31,8 @@ class AvatarServiceImpl final : public v1::AvatarService::Service {
                             v1::Job* resp) override;
   grpc::Status TrackMotion(grpc::ServerContext* ctx, const v1::TrackMotionRequest* req,
                            v1::Job* resp) override;
-  grpc::Status GetJob(grpc::ServerContext* ctx, const v1::GetJobRequest* req,
-                      v1::Job* resp) override;
+  grpc::ServerUnaryReactor* GetJob(grpc::CallbackServerContext* ctx,
+                                   const v1::GetJobRequest* req, v1::Job* resp) override;
   grpc::Status WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
                         grpc::ServerWriter<v1::Job>* writer) override;
   grpc::Status CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req,

@@ -6,7 +6,8 @@
 //    latency that is queueing by Little's law);
 //  - GetJob latency p50/p99 with 100 open-loop pollers (each polls at a fixed rate from a
 //    random phase; latency counted from the scheduled send time, so a server falling behind
-//    shows up instead of slowing the pollers down: no coordinated omission).
+//    shows up instead of slowing the pollers down: no coordinated omission), once with a
+//    thread per poller and once driven from one thread over the async API.
 // Usage: api_bench [--runs=N] [--poll_hz=10,20,50] [--poll_seconds=5]
 //        (prints a table; medians over runs)
 #include <algorithm>
@@ -18,6 +19,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_split.h"
+#include "grpcpp/grpcpp.h"
 #include "tests/integration/test_server.h"
 
 using namespace avatar;
@@ -94,6 +96,77 @@ std::pair<double, double> OpenLoopGetJob(const std::string& address, const std::
   for (auto& l : lat) all.insert(all.end(), l.begin() + std::min<size_t>(2, l.size()), l.end());
   std::sort(all.begin(), all.end());
   return {all[all.size() / 2], all[all.size() * 99 / 100]};
+}
+
+// The same 100 open-loop pollers driven over gRPC's async API: 100 connections, one
+// completion queue, each call sent at its scheduled time and timed to its completion. The
+// load generator is two threads instead of 100, so fewer of its own wake-ups compete with
+// the server for the VM's 2 vCPUs.
+std::pair<double, double> AsyncOpenLoopGetJob(const std::string& address,
+                                              const std::string& job_id, double hz,
+                                              double seconds, unsigned seed) {
+  constexpr int kPollers = 100;
+  struct Call {
+    Clock::time_point due;
+    grpc::ClientContext ctx;
+    v1::Job out;
+    grpc::Status status;
+    std::unique_ptr<grpc::ClientAsyncResponseReader<v1::Job>> reader;
+  };
+  std::vector<std::unique_ptr<v1::AvatarService::Stub>> stubs;
+  for (int c = 0; c < kPollers; ++c) {
+    grpc::ChannelArguments args;
+    args.SetInt("avatar.bench.client", c);  // one connection per poller
+    auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+    channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    stubs.push_back(v1::AvatarService::NewStub(channel));
+  }
+  // Every send time, in order: poller c's i-th call is due at start + phase_c + i / hz.
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> phase(0, 1.0 / hz);
+  const auto start = Clock::now() + std::chrono::milliseconds(50);
+  const int calls = static_cast<int>(seconds * hz);
+  std::vector<std::pair<Clock::time_point, int>> schedule;
+  for (int c = 0; c < kPollers; ++c) {
+    const double ph = phase(rng);
+    for (int i = 0; i < calls; ++i) {
+      schedule.emplace_back(start + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(ph + i / hz)),
+                            c);
+    }
+  }
+  std::sort(schedule.begin(), schedule.end());
+  // One thread sends each call at its due time (sleep_until is precise to tens of µs;
+  // a completion-queue deadline is rounded to whole milliseconds); one thread reaps.
+  grpc::CompletionQueue cq;
+  std::vector<double> lat;
+  lat.reserve(schedule.size());
+  std::thread reaper([&] {
+    const size_t warmup = kPollers * 2;  // first two rounds: connection set-up
+    void* tag;
+    bool ok;
+    for (size_t done = 0; done < schedule.size() && cq.Next(&tag, &ok); ++done) {
+      const auto end = Clock::now();
+      std::unique_ptr<Call> call(static_cast<Call*>(tag));
+      if (!ok || !call->status.ok()) std::abort();
+      if (done >= warmup) {
+        lat.push_back(std::chrono::duration<double, std::micro>(end - call->due).count());
+      }
+    }
+  });
+  v1::GetJobRequest req;
+  req.set_job_id(job_id);
+  for (const auto& [due, poller] : schedule) {
+    std::this_thread::sleep_until(due);
+    auto* call = new Call;
+    call->due = due;
+    call->reader = stubs[poller]->AsyncGetJob(&call->ctx, req, &cq);
+    call->reader->Finish(&call->out, &call->status, call);
+  }
+  reaper.join();
+  cq.Shutdown();
+  std::sort(lat.begin(), lat.end());
+  return {lat[lat.size() / 2], lat[lat.size() * 99 / 100]};
 }
 
 }  // namespace
@@ -198,6 +271,16 @@ int main(int argc, char** argv) {
       }
       std::printf("GetJob  100 pollers x %.0f Hz (%.0f calls/s offered)  median p50 %.0f us  p99 %.0f us\n",
                   hz, 100 * hz, Median(p50s), Median(p99s));
+      p50s.clear();
+      p99s.clear();
+      for (int r = 0; r < runs; ++r) {
+        auto [p50, p99] =
+            AsyncOpenLoopGetJob(qserver.address(), job->job_id(), hz, poll_seconds, r + 1);
+        p50s.push_back(p50);
+        p99s.push_back(p99);
+      }
+      std::printf("GetJob  100 pollers x %.0f Hz, async load (2 threads)  median p50 %.0f us  p99 %.0f us\n",
+                  hz, Median(p50s), Median(p99s));
     }
   }
   return 0;
