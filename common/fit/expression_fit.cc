@@ -7,6 +7,7 @@
 #include <Eigen/Cholesky>
 
 #include "absl/strings/str_cat.h"
+#include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
 
 namespace avatar::fit {
@@ -100,19 +101,27 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
   const double iod = InterOcularPx(landmarks_px);
   const double delta = options.rigid.huber_iod;
 
+  // The rigid options with the calibrated marker offsets at jawOpen = wt[kJawOpen].
+  RigidFitOptions rigid = options.rigid;
+  const auto rigid_at = [&](const Eigen::VectorXf& wt) -> const RigidFitOptions& {
+    rigid.marker_offsets = options.calibration.OffsetsAt(wt(rig::kJawOpen));
+    return rigid;
+  };
   Eigen::Matrix3Xf positions;
   Evaluate(w, &positions);
   ExpressionFit out;
   ASSIGN_OR_RETURN(out.pose, FitRigidPose(context_, *mesh_, positions, landmarks_px, width,
-                                          height, options.rigid, initial_pose));
+                                          height, rigid_at(w), initial_pose));
   // Residuals / inter-ocular of the used landmarks for weights `wt`, pose and picks fixed.
   const auto residuals = [&](const Eigen::VectorXf& wt, Eigen::Matrix3Xf* scratch) {
     Evaluate(wt, scratch);
     Eigen::VectorXd r(2 * nl);
     const render::Camera& cam = out.pose.camera;
+    const MarkerOffsets68 offsets = options.calibration.OffsetsAt(wt(rig::kJawOpen));
     for (int i = 0; i < nl; ++i) {
-      Eigen::Vector3d x =
-          cam.cam_from_world * head::EvalSurfacePoint(*scratch, out.pose.markers[lms[i]]);
+      Eigen::Vector3d x = cam.cam_from_world * (head::EvalSurfacePoint(
+                                                    *scratch, out.pose.markers[lms[i]]) +
+                                                offsets[lms[i]]);
       x.z() = std::max(x.z(), 1e-6);
       r.segment<2>(2 * i) = (landmarks_px[lms[i]] - cam.ProjectCam(x)) / iod;
     }
@@ -174,7 +183,7 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
     }
     Evaluate(w, &positions);
     ASSIGN_OR_RETURN(out.pose, FitRigidPose(context_, *mesh_, positions, landmarks_px, width,
-                                            height, options.rigid,
+                                            height, rigid_at(w),
                                             out.pose.camera.cam_from_world));
   }
   out.weights = w;

@@ -12,6 +12,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/fit/marker_calibration.h"
 #include "common/fit/rigid_fit.h"
 #include "common/head/head_mesh.h"
 #include "common/rig/rig.h"
@@ -32,6 +33,10 @@ struct ExpressionFitOptions {
   int rounds = 4;               // pose, then weights, alternations
   int gauss_newton_steps = 5;   // projected Gauss-Newton steps on w per round
   double jacobian_step = 1e-3;  // finite-difference step on each weight
+  // Detector calibration of the markers for this head (marker_calibration.h), applied at the
+  // current jawOpen in every pose and weight step (it overrides rigid.marker_offsets).
+  // Default all zero: the plain marker definitions.
+  MarkerCalibration calibration;
   absl::Status Validate() const;
 };
 

@@ -143,6 +143,13 @@ absl::Status RigidFitOptions::Validate() const {
   if (!(huber_iod > 0)) {
     return absl::InvalidArgumentError("RigidFitOptions.huber_iod must be > 0");
   }
+  for (const Eigen::Vector3d& o : marker_offsets) {
+    // A calibration moves a marker by millimetres; 5 cm is a different point of the face.
+    if (!o.allFinite() || o.norm() > 0.05) {
+      return absl::InvalidArgumentError(
+          "RigidFitOptions.marker_offsets must be finite and at most 5 cm long");
+    }
+  }
   if (max_iterations < 1 || jaw_repick_every < 1) {
     return absl::InvalidArgumentError(
         "RigidFitOptions.max_iterations and jaw_repick_every must be >= 1");
@@ -173,6 +180,12 @@ absl::Status CheckLandmarks(const Landmarks68& landmarks_px, int width, int heig
         "landmarks 36 and 45 (outer eye corners) coincide: not a face");
   }
   return absl::OkStatus();
+}
+
+MarkerOffsets68 ZeroMarkerOffsets() {
+  MarkerOffsets68 z;
+  for (auto& v : z) v.setZero();
+  return z;
 }
 
 double InterOcularPx(const Landmarks68& landmarks_px) {
@@ -238,7 +251,8 @@ absl::StatusOr<RigidFit> FitRigidPose(const RigidFitContext& context,
     p.points_head.clear();
     p.observed_px.clear();
     for (int l : options.landmarks) {
-      p.points_head.push_back(head::EvalSurfacePoint(positions, fit.markers[l]));
+      p.points_head.push_back(head::EvalSurfacePoint(positions, fit.markers[l]) +
+                              options.marker_offsets[l]);
       p.observed_px.push_back(landmarks_px[l]);
     }
   };
@@ -328,7 +342,8 @@ absl::StatusOr<RigidFit> FitRigidPose(const RigidFitContext& context,
   for (int l : options.landmarks) used[l] = true;
   double sum_sq = 0;
   for (int l = 0; l < head::kNumLandmarks68; ++l) {
-    Eigen::Vector3d x = pose * head::EvalSurfacePoint(positions, fit.markers[l]);
+    Eigen::Vector3d x =
+        pose * (head::EvalSurfacePoint(positions, fit.markers[l]) + options.marker_offsets[l]);
     x.z() = std::max(x.z(), 1e-6);
     fit.residual_px[l] = landmarks_px[l] - fit.camera.ProjectCam(x);
     if (used[l]) sum_sq += fit.residual_px[l].squaredNorm();

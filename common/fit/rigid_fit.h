@@ -20,6 +20,10 @@
 namespace avatar::fit {
 
 using Landmarks68 = std::array<Eigen::Vector2d, head::kNumLandmarks68>;
+// Head-frame offsets (metres) added to the 68 markers (a detector calibration,
+// marker_calibration.h).
+using MarkerOffsets68 = std::array<Eigen::Vector3d, head::kNumLandmarks68>;
+MarkerOffsets68 ZeroMarkerOffsets();
 
 // Landmark subsets (dlib indices).
 // Rigid-only: the 13 expression-stable points (nose + eye corners), brows 17-26 and the eye
@@ -46,6 +50,9 @@ struct RigidFitOptions {
   double tolerance = 1e-7;
   // Re-pick the jaw contour every this many iterations (1 = every iteration).
   int jaw_repick_every = 2;
+  // Added to each marker before projection; zero = the plain definitions. The expression
+  // fitter sets it from its calibration at the current jawOpen.
+  MarkerOffsets68 marker_offsets = ZeroMarkerOffsets();
   absl::Status Validate() const;
 };
 

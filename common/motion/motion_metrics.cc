@@ -63,6 +63,7 @@ absl::StatusOr<TruthComparison> CompareToTruth(const Performance& truth,
     c.roll_mae_deg += std::abs(t.roll_deg - s.roll_deg);
     c.jaw_open_mae += std::abs(static_cast<double>(t.weights[jaw]) - s.weights[jaw]);
     c.truth_jaw_open_mean += t.weights[jaw];
+    c.jaw_open_bias += static_cast<double>(s.weights[jaw]) - t.weights[jaw];
     c.weights_rmse += WeightsRms(t, s);
   }
   if (c.compared > 0) {
@@ -73,6 +74,7 @@ absl::StatusOr<TruthComparison> CompareToTruth(const Performance& truth,
     c.roll_mae_deg /= n;
     c.jaw_open_mae /= n;
     c.truth_jaw_open_mean /= n;
+    c.jaw_open_bias /= n;
     c.weights_rmse /= n;
   }
   return c;
@@ -149,6 +151,8 @@ absl::StatusOr<LandmarkReprojectionResult> LandmarkReprojector::Evaluate(
   const render::Camera camera =
       render::Camera::FromFov(width, height, fov_x_deg, CamFromHeadOfPose(frame));
   const auto markers = fit::PickMarkers(jaw_rows_, positions, camera);
+  LandmarkReprojectionResult r;
+  for (auto& d : r.residual_px) d.setZero();
   double sum_sq = 0;
   for (int l : landmarks) {
     const Eigen::Vector3d x_cam =
@@ -157,9 +161,10 @@ absl::StatusOr<LandmarkReprojectionResult> LandmarkReprojector::Evaluate(
       return absl::InvalidArgumentError(
           absl::StrCat("landmark ", l, " is behind the camera for this pose (z = ", x_cam.z(), " m)"));
     }
-    sum_sq += (detected_px[l] - camera.ProjectCam(x_cam)).squaredNorm();
+    r.residual_px[l] = detected_px[l] - camera.ProjectCam(x_cam);
+    sum_sq += r.residual_px[l].squaredNorm();
   }
-  LandmarkReprojectionResult r;
+  r.iod_px = iod_px;
   r.rms_px = std::sqrt(sum_sq / landmarks.size());
   r.rms_iod = r.rms_px / iod_px;
   return r;

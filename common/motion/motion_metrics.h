@@ -30,6 +30,7 @@ struct TruthComparison {
   double pose_max_deg = 0;
   double pitch_mae_deg = 0, yaw_mae_deg = 0, roll_mae_deg = 0;
   double jaw_open_mae = 0;  // mean |d jawOpen| (weight units, [0, 1])
+  double jaw_open_bias = 0;  // mean (solved - truth) jawOpen: the part of the MAE that is bias
   // Mean truth jawOpen: the jaw_open_mae of a solver that always answers 0 (context for it).
   double truth_jaw_open_mean = 0;
   // Mean over frames of the RMS over the 52 weights of the difference.
@@ -68,6 +69,9 @@ Eigen::Isometry3d CamFromHeadOfPose(const FrameSolve& frame);
 struct LandmarkReprojectionResult {
   double rms_px = 0;   // RMS over the used landmarks of |detected - projected| (pixels)
   double rms_iod = 0;  // rms_px / inter-ocular distance of the detected landmarks (36-45)
+  double iod_px = 0;   // that inter-ocular distance (pixels)
+  // detected - projected (pixels) for every landmark; zero for those not in the used set.
+  fit::Landmarks68 residual_px;
 };
 
 // Builds the rig's jaw contour rows once, so a whole clip can be scored cheaply.

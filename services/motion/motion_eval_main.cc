@@ -11,7 +11,13 @@
 //              One real frame repeated with per-frame sensor noise (+ optional sub-pixel
 //              shake): every change in a solve of it is jitter.
 //   direct     --texture=T.png [--frames=60] [--yaw_max_deg=40] [--seed=1]
-//              Renders random rig samples and runs dlib + the landmark fitter in-process.
+//              [--jaw_open_fraction=0.5] [--marker_calibration=none|TABLE]
+//              Renders random rig samples and runs dlib + the landmark fitter in-process;
+//              also the detector's mean disagreement with the true markers per landmark.
+//   calibrate-markers --textures=A.png,B.png,... [--frames=200 per texture] [--seed=1]
+//              [--yaw_max_deg=40] [--jaw_open_fraction=0.5] --out=table.txt
+//              Fits fit::MarkerCalibration to dlib on renders of each texture at known
+//              parameters; prints a JSON report, writes the table for direct.
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -29,9 +35,11 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "common/face/face_analyzer.h"
 #include "common/face/head_face_template.h"
 #include "common/fit/expression_fit.h"
+#include "common/fit/marker_calibration.h"
 #include "common/head/template_head.h"
 #include "common/motion/motion_metrics.h"
 #include "common/motion/performance.h"
@@ -44,7 +52,7 @@
 #include "services/motion/motion_head.h"
 
 ABSL_FLAG(std::string, texture, "", "face texture PNG in the head's UV atlas (make-clip, direct)");
-ABSL_FLAG(int, frames, 0, "frames (default: make-clip 100, still-clip 50, direct 60)");
+ABSL_FLAG(int, frames, 0, "frames (default: make-clip 100, still-clip 50, direct 60, calibrate-markers 200 per texture)");
 ABSL_FLAG(double, fps, 25, "frame rate of the written clip");
 ABSL_FLAG(double, yaw_max_deg, 40, "largest |yaw| sampled (dlib's detector is frontal)");
 ABSL_FLAG(int, seed, 1, "sampler seed");
@@ -67,7 +75,12 @@ ABSL_FLAG(std::string, video, "", "still-clip: take the frame from this video in
 ABSL_FLAG(int, frame_index, 10, "still-clip: frame of --video to use");
 ABSL_FLAG(double, noise_sigma, 2.0, "still-clip: per-pixel Gaussian sensor noise (8-bit levels)");
 ABSL_FLAG(double, shake_px, 0.0, "still-clip: uniform random sub-pixel shift per frame, +-px");
-ABSL_FLAG(std::string, out, "", "still-clip: output video path");
+ABSL_FLAG(std::string, out, "", "still-clip: output video path; calibrate-markers: the table");
+ABSL_FLAG(std::string, textures, "",
+          "calibrate-markers: comma-separated face textures (other subjects than the evaluation's)");
+ABSL_FLAG(std::string, marker_calibration, "none",
+          "direct: the landmark fitter's marker calibration: none (plain marker definitions) or "
+          "a table file from calibrate-markers");
 
 namespace avatar {
 namespace {
@@ -295,6 +308,7 @@ json ComparisonJson(const motion::TruthComparison& c) {
           {"yaw_mae_deg", c.yaw_mae_deg},
           {"roll_mae_deg", c.roll_mae_deg},
           {"jaw_open_mae", c.jaw_open_mae},
+          {"jaw_open_bias", c.jaw_open_bias},
           {"truth_jaw_open_mean", c.truth_jaw_open_mean},
           {"weights_rmse", c.weights_rmse},
           {"max_time_offset_s", c.max_time_offset_s}};
@@ -405,6 +419,41 @@ absl::Status StillClip() {
   return absl::OkStatus();
 }
 
+// Random single frames: the §7 sampler's pose and weights (|yaw| <= --yaw_max_deg), jawOpen
+// redrawn uniform in [0, 1] on --jaw_open_fraction of them (the sampler opens it rarely).
+absl::StatusOr<std::vector<motion::FrameSolve>> RandomFrames(int count, uint64_t seed) {
+  motion::RandomRigSetOptions so;
+  so.count = count;
+  so.seed = seed;
+  so.yaw_max_deg = absl::GetFlag(FLAGS_yaw_max_deg);
+  so.yaw_sigma_deg = so.yaw_max_deg / 2;
+  const double jaw_fraction = absl::GetFlag(FLAGS_jaw_open_fraction);
+  if (!(jaw_fraction >= 0 && jaw_fraction <= 1)) {
+    return absl::InvalidArgumentError("--jaw_open_fraction must be in [0, 1]");
+  }
+  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
+  std::mt19937_64 rng(seed + 2000);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::vector<motion::FrameSolve> frames;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    motion::FrameSolve f = FrameOfSample(samples[i]);
+    if (unit(rng) < jaw_fraction) f.weights[rig::kJawOpen] = static_cast<float>(unit(rng));
+    f.time_s = i / 25.0;
+    frames.push_back(f);
+  }
+  return frames;
+}
+
+absl::StatusOr<fit::MarkerCalibration> CalibrationFlag() {
+  const std::string v = absl::GetFlag(FLAGS_marker_calibration);
+  if (v == "none") return fit::MarkerCalibration();
+  std::ifstream in(v);
+  if (!in) return absl::NotFoundError("--marker_calibration: cannot read " + v);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return fit::MarkerCalibration::FromText(ss.str());
+}
+
 // In-process: render each random sample, detect afresh (no tracking), fit landmarks.
 absl::Status Direct() {
   TexturedHead head;
@@ -414,20 +463,18 @@ absl::Status Direct() {
                    motion::LandmarkReprojector::Create(head.mesh, head.rig));
   ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
-
-  motion::RandomRigSetOptions so;
-  so.count = FramesFlag(60);
-  so.seed = absl::GetFlag(FLAGS_seed);
-  so.yaw_max_deg = absl::GetFlag(FLAGS_yaw_max_deg);
-  so.yaw_sigma_deg = so.yaw_max_deg / 2;
-  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
-  const fit::ExpressionFitOptions fo;
+  ASSIGN_OR_RETURN(std::vector<motion::FrameSolve> frames,
+                   RandomFrames(FramesFlag(60), absl::GetFlag(FLAGS_seed)));
+  fit::ExpressionFitOptions fo;
+  ASSIGN_OR_RETURN(fo.calibration, CalibrationFlag());
   motion::Performance truth, solved;
   truth.fps = solved.fps = 25;
   double truth_reproj = 0, solve_reproj = 0;
-  for (size_t i = 0; i < samples.size(); ++i) {
-    motion::FrameSolve t = FrameOfSample(samples[i]);
-    t.time_s = i / truth.fps;
+  // Mean detected - projected-truth per landmark (image axes, / inter-ocular distance), with
+  // the plain marker definitions: the detector's notion of each point against the rig's
+  // marker, which a landmark solve can only absorb by moving pose or weights.
+  std::vector<Eigen::Vector2d> bias(head::kNumLandmarks68, Eigen::Vector2d::Zero());
+  for (const motion::FrameSolve& t : frames) {
     motion::FrameSolve got;
     got.time_s = t.time_s;
     ASSIGN_OR_RETURN(cv::Mat frame, head.Render(t, kClipWidth, kClipHeight));
@@ -443,28 +490,89 @@ absl::Status Direct() {
       ASSIGN_OR_RETURN(auto rs, reprojector.Evaluate(got, kClipWidth, kClipHeight, fo.rigid.fov_x_deg, fa.landmarks));
       truth_reproj += rt.rms_iod;
       solve_reproj += rs.rms_iod;
+      for (int l = 0; l < head::kNumLandmarks68; ++l) bias[l] += rt.residual_px[l] / rt.iod_px;
     }
     truth.frames.push_back(t);
     solved.frames.push_back(got);
   }
   ASSIGN_OR_RETURN(motion::TruthComparison c, motion::CompareToTruth(truth, solved));
   if (c.compared == 0) return absl::FailedPreconditionError("dlib found no face in any synthetic frame");
+  json bias_json = json::array();
+  for (const Eigen::Vector2d& b : bias) {
+    bias_json.push_back({std::round(1e4 * b.x() / c.compared) / 1e4,
+                         std::round(1e4 * b.y() / c.compared) / 1e4});
+  }
   json r = {{"solver", "landmarks"},
-            {"frames", samples.size()},
+            {"marker_calibration", absl::GetFlag(FLAGS_marker_calibration)},
+            {"frames", frames.size()},
             {"detected", c.compared},
             {"pose_mae_deg", c.pose_mae_deg},
             {"pose_max_mean_abs_deg", c.pose_max_deg},
             {"jaw_open_mae", c.jaw_open_mae},
+            {"jaw_open_bias", c.jaw_open_bias},
+            {"truth_jaw_open_mean", c.truth_jaw_open_mean},
             {"blendshape_rmse", c.weights_rmse},
             {"reprojection_rms_iod_truth", truth_reproj / c.compared},
             {"reprojection_rms_iod_solve", solve_reproj / c.compared},
+            {"truth_residual_mean_iod", bias_json},
             {"goals", {{"pose_mae_deg", 2.0}, {"jaw_open_mae", 0.05}}}};
   std::cout << r.dump(1) << "\n";
   return absl::OkStatus();
 }
 
+// Renders each texture at random known parameters, detects with dlib and fits the marker
+// calibration to the detections.
+absl::Status CalibrateMarkersCmd() {
+  const std::string out_path = absl::GetFlag(FLAGS_out);
+  if (out_path.empty()) return absl::InvalidArgumentError("calibrate-markers needs --out=table.txt");
+  std::vector<std::string> textures = absl::StrSplit(absl::GetFlag(FLAGS_textures), ',', absl::SkipEmpty());
+  if (textures.empty()) return absl::InvalidArgumentError("calibrate-markers needs --textures=A.png,...");
+  ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
+  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
+  const double fov = fit::RigidFitOptions{}.fov_x_deg;
+  std::vector<fit::MarkerCalibrationSample> samples;
+  TexturedHead head;
+  for (size_t ti = 0; ti < textures.size(); ++ti) {
+    RETURN_IF_ERROR(head.Load(textures[ti]));
+    ASSIGN_OR_RETURN(std::vector<motion::FrameSolve> frames,
+                     RandomFrames(FramesFlag(200), absl::GetFlag(FLAGS_seed) + 7919 * ti));
+    for (const motion::FrameSolve& t : frames) {
+      ASSIGN_OR_RETURN(cv::Mat frame, head.Render(t, kClipWidth, kClipHeight));
+      face::FaceAnalyzer analyzer(model, tmpl);
+      ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(frame, 0));
+      if (!fa.has_landmarks) continue;
+      fit::MarkerCalibrationSample s;
+      s.camera = render::Camera::FromFov(kClipWidth, kClipHeight, fov, CameraFromPose(t));
+      s.positions = head.posed;  // S(w) of the render
+      s.jaw_open = t.weights[rig::kJawOpen];
+      s.detected_px = fa.landmarks;
+      samples.push_back(std::move(s));
+    }
+  }
+  ASSIGN_OR_RETURN(fit::RigidFitContext context, fit::RigidFitContext::Create(head.mesh));
+  fit::MarkerCalibrationReport rep;
+  ASSIGN_OR_RETURN(fit::MarkerCalibration c,
+                   fit::CalibrateMarkers(context, samples, fit::MarkerCalibrationOptions{}, &rep));
+  std::ofstream out(out_path);
+  out << "# motion_eval calibrate-markers --textures=" << absl::GetFlag(FLAGS_textures)
+      << " --frames=" << FramesFlag(200) << " --seed=" << absl::GetFlag(FLAGS_seed)
+      << " --yaw_max_deg=" << absl::GetFlag(FLAGS_yaw_max_deg)
+      << " --jaw_open_fraction=" << absl::GetFlag(FLAGS_jaw_open_fraction) << "\n"
+      << "# k constant(x y z) per_jaw_open(x y z), metres, head frame\n"
+      << c.ToText();
+  if (!out.good()) return absl::InternalError("cannot write " + out_path);
+  json r = {{"textures", textures},
+            {"renders", rep.samples},
+            {"used", rep.samples_used},
+            {"rms_iod_before", rep.rms_iod_before},
+            {"rms_iod_after", rep.rms_iod_after},
+            {"table", out_path}};
+  std::cout << r.dump(1) << "\n";
+  return absl::OkStatus();
+}
+
 constexpr char kUsage[] =
-    "usage: motion_eval make-clip|compare|still-clip|direct [flags] (see --help)";
+    "usage: motion_eval make-clip|compare|still-clip|direct|calibrate-markers [flags] (see --help)";
 
 absl::Status Run(const std::vector<char*>& args) {
   if (args.size() != 2) return absl::InvalidArgumentError(kUsage);
@@ -473,6 +581,7 @@ absl::Status Run(const std::vector<char*>& args) {
   if (cmd == "compare") return Compare();
   if (cmd == "still-clip") return StillClip();
   if (cmd == "direct") return Direct();
+  if (cmd == "calibrate-markers") return CalibrateMarkersCmd();
   return absl::InvalidArgumentError(absl::StrCat("unknown sub-command '", cmd, "'; ", kUsage));
 }
 

@@ -1,0 +1,190 @@
+#include "common/fit/marker_calibration.h"
+
+#include <cmath>
+#include <random>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "common/fit/expression_fit.h"
+#include "common/fit/synthetic_scene.h"
+#include "common/head/template_head.h"
+#include "common/rig/arkit.h"
+
+namespace avatar::fit {
+namespace {
+
+using ::avatar::fit::testing::CamFromHead;
+using ::testing::HasSubstr;
+
+constexpr double kNoisePx = 0.5;
+constexpr double kMaxOffsetErrorM = 0.0006;  // recovered vs true offset, per landmark
+constexpr double kMaxCalibratedJawError = 0.08;
+
+class MarkerCalibrationTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    absl::StatusOr<head::HeadMesh> m = head::LoadTemplateHead();
+    ASSERT_TRUE(m.ok()) << m.status();
+    mesh_ = new head::HeadMesh(*std::move(m));
+    absl::StatusOr<rig::Rig> r = rig::BuildArkitRig(*mesh_);
+    ASSERT_TRUE(r.ok()) << r.status();
+    rig_ = new rig::Rig(*std::move(r));
+    absl::StatusOr<RigidFitContext> c = RigidFitContext::Create(*mesh_);
+    ASSERT_TRUE(c.ok()) << c.status();
+    context_ = new RigidFitContext(*std::move(c));
+  }
+
+  // A "detector" that disagrees with the markers the way dlib does with the rig: the lower
+  // lip sits higher, more so with the jaw open; a cheek point of the jaw line sits higher.
+  static MarkerCalibration DetectorDisagreement() {
+    MarkerCalibration c;
+    for (int k : {55, 56, 57, 58, 59, 65, 66, 67}) {
+      c.constant[k] = Eigen::Vector3d(0, 0.002, 0);
+      c.per_jaw_open[k] = Eigen::Vector3d(0, 0.005, 0.001);
+    }
+    c.constant[3] = Eigen::Vector3d(0.001, 0.004, 0);
+    c.constant[13] = Eigen::Vector3d(-0.001, 0.004, 0);
+    return c;
+  }
+
+  // A render with known pose and jawOpen: markers picked as the fitters do, moved by
+  // `disagreement`, projected, plus pixel noise.
+  static MarkerCalibrationSample Sample(double yaw, double pitch, float jaw_open,
+                                        const MarkerCalibration& disagreement, unsigned seed) {
+    MarkerCalibrationSample s;
+    s.camera = render::Camera::FromFov(640, 480, 40.0,
+                                       CamFromHead(yaw, pitch, 0.0, 0.6, Eigen::Vector2d::Zero()));
+    Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+    w(rig::kJawOpen) = jaw_open;
+    EXPECT_TRUE(rig::EvaluateRig(*rig_, w, &s.positions).ok());
+    s.jaw_open = jaw_open;
+    const auto markers = PickMarkers(context_->jaw_rows, s.positions, s.camera);
+    const MarkerOffsets68 off = disagreement.OffsetsAt(jaw_open);
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0.0, kNoisePx);
+    for (int k = 0; k < head::kNumLandmarks68; ++k) {
+      const Eigen::Vector3d x =
+          s.camera.cam_from_world * (head::EvalSurfacePoint(s.positions, markers[k]) + off[k]);
+      s.detected_px[k] = s.camera.ProjectCam(x) + Eigen::Vector2d(noise(rng), noise(rng));
+    }
+    return s;
+  }
+
+  static std::vector<MarkerCalibrationSample> Samples(int n, const MarkerCalibration& d) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> yaw(-35, 35), pitch(-10, 10), unit(0, 1);
+    std::vector<MarkerCalibrationSample> out;
+    for (int i = 0; i < n; ++i) {
+      const float jaw = unit(rng) < 0.5 ? 0.f : static_cast<float>(unit(rng));
+      out.push_back(Sample(yaw(rng), pitch(rng), jaw, d, 100 + i));
+    }
+    return out;
+  }
+
+  static head::HeadMesh* mesh_;
+  static rig::Rig* rig_;
+  static RigidFitContext* context_;
+};
+
+head::HeadMesh* MarkerCalibrationTest::mesh_ = nullptr;
+rig::Rig* MarkerCalibrationTest::rig_ = nullptr;
+RigidFitContext* MarkerCalibrationTest::context_ = nullptr;
+
+TEST_F(MarkerCalibrationTest, RecoversTheDetectorsOffsets) {
+  const MarkerCalibration truth = DetectorDisagreement();
+  MarkerCalibrationOptions o;
+  o.ridge = 0.01;
+  MarkerCalibrationReport rep;
+  absl::StatusOr<MarkerCalibration> c = CalibrateMarkers(*context_, Samples(80, truth), o, &rep);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(rep.samples_used, 80);
+  // The lips and cheek points move by their offsets; depth (z) is seen only through yaw.
+  for (int k : {3, 13, 55, 57, 59, 66}) {
+    EXPECT_LT((c->constant[k] - truth.constant[k]).head<2>().norm(), kMaxOffsetErrorM) << k;
+    EXPECT_LT((c->per_jaw_open[k] - truth.per_jaw_open[k]).head<2>().norm(), 2 * kMaxOffsetErrorM)
+        << k;
+  }
+  // Points the detector agrees on stay put.
+  for (int k : {30, 36, 45, 51}) EXPECT_LT(c->constant[k].norm(), kMaxOffsetErrorM) << k;
+  EXPECT_GT(rep.rms_iod_before, 2 * rep.rms_iod_after);
+}
+
+TEST_F(MarkerCalibrationTest, CalibratedFitReadsTheJawTheDetectorSaw) {
+  const MarkerCalibration truth = DetectorDisagreement();
+  absl::StatusOr<MarkerCalibration> c = CalibrateMarkers(*context_, Samples(80, truth));
+  ASSERT_TRUE(c.ok()) << c.status();
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(*mesh_, *rig_);
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  ExpressionFitOptions plain, calibrated;
+  calibrated.calibration = *c;
+  double err_plain = 0, err_calibrated = 0;
+  int n = 0;
+  for (float jaw : {0.f, 0.4f, 0.8f}) {
+    for (double yaw : {-20.0, 0.0, 25.0}) {
+      const MarkerCalibrationSample s = Sample(yaw, 3.0, jaw, truth, 900 + n);
+      auto a = fitter->Fit(s.detected_px, 640, 480, plain);
+      auto b = fitter->Fit(s.detected_px, 640, 480, calibrated);
+      ASSERT_TRUE(a.ok() && b.ok());
+      err_plain += std::abs(a->weights(rig::kJawOpen) - jaw);
+      err_calibrated += std::abs(b->weights(rig::kJawOpen) - jaw);
+      ++n;
+    }
+  }
+  // Measured: plain 0.124, calibrated 0.064, and 0.047 for landmarks without any
+  // disagreement (the fitter's own floor: the prior and the other mouth shapes take a share
+  // of a wide-open jaw).
+  EXPECT_LT(err_calibrated / n, kMaxCalibratedJawError);
+  EXPECT_LT(err_calibrated, 0.6 * err_plain);
+}
+
+TEST_F(MarkerCalibrationTest, DropsDetectorFailures) {
+  std::vector<MarkerCalibrationSample> s = Samples(20, MarkerCalibration());
+  for (auto& p : s[4].detected_px) p += Eigen::Vector2d(60, -40);  // a face elsewhere
+  MarkerCalibrationReport rep;
+  ASSERT_TRUE(CalibrateMarkers(*context_, s, {}, &rep).ok());
+  EXPECT_EQ(rep.samples, 20);
+  EXPECT_EQ(rep.samples_used, 19);
+}
+
+TEST_F(MarkerCalibrationTest, BadInput) {
+  auto few = CalibrateMarkers(*context_, Samples(5, MarkerCalibration()));
+  EXPECT_EQ(few.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(few.status().message(), HasSubstr("got 5 of 5"));
+  std::vector<MarkerCalibrationSample> s = Samples(12, MarkerCalibration());
+  s[2].detected_px[10].x() = std::nan("");
+  EXPECT_EQ(CalibrateMarkers(*context_, s).status().code(), absl::StatusCode::kInvalidArgument);
+  MarkerCalibrationOptions o;
+  o.iterations = 0;
+  EXPECT_EQ(CalibrateMarkers(*context_, Samples(12, MarkerCalibration()), o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  // A fitter offset of a different point of the face is refused.
+  RigidFitOptions r;
+  r.marker_offsets[8] = Eigen::Vector3d(0, 0.06, 0);
+  EXPECT_THAT(r.Validate().message(), HasSubstr("at most 5 cm"));
+}
+
+TEST(MarkerCalibrationText, RoundTripsAndRejectsBadTables) {
+  MarkerCalibration c;
+  c.constant[57] = Eigen::Vector3d(0.0001, 0.002, -0.0005);
+  c.per_jaw_open[57] = Eigen::Vector3d(0, 0.004, 0.001);
+  EXPECT_FALSE(c.IsZero());
+  absl::StatusOr<MarkerCalibration> back = MarkerCalibration::FromText("# comment\n" + c.ToText());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(back->constant[57].isApprox(c.constant[57], 1e-6));
+  EXPECT_TRUE(back->per_jaw_open[57].isApprox(c.per_jaw_open[57], 1e-6));
+  EXPECT_TRUE(MarkerCalibration().IsZero());
+  EXPECT_TRUE(back->OffsetsAt(0.5)[57].isApprox(c.constant[57] + 0.5 * c.per_jaw_open[57]));
+
+  std::string text = c.ToText();
+  const std::string missing = text.substr(text.find('\n') + 1);  // no line for landmark 0
+  EXPECT_THAT(MarkerCalibration::FromText(missing).status().message(),
+              HasSubstr("no line for landmark 0"));
+  EXPECT_THAT(MarkerCalibration::FromText(text + "5 0 0 0 0 0 0\n").status().message(),
+              HasSubstr("once"));
+  EXPECT_EQ(MarkerCalibration::FromText("0 a b c d e f\n").status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace avatar::fit
