@@ -81,6 +81,20 @@ absl::StatusOr<AvatarGlb> ParseAvatarGlb(const std::string& bytes) {
   if (off + acc.count * 12 > buf.size()) return absl::InvalidArgumentError("GLB POSITION out of buffer");
   std::memcpy(glb.neutral.data(), buf.data() + off, acc.count * 12);
   glb.has_texture = !m.textures.empty();
+  if (glb.has_texture) {
+    const int src = m.textures[0].source;
+    if (src >= 0 && src < static_cast<int>(m.images.size()) && m.images[src].bufferView >= 0 &&
+        m.images[src].bufferView < static_cast<int>(m.bufferViews.size())) {
+      const tinygltf::BufferView& iv = m.bufferViews[m.images[src].bufferView];
+      if (iv.buffer < 0 || iv.buffer >= static_cast<int>(m.buffers.size()) ||
+          iv.byteOffset + iv.byteLength > m.buffers[iv.buffer].data.size()) {
+        return absl::InvalidArgumentError("GLB texture image out of buffer");
+      }
+      const auto& ib = m.buffers[iv.buffer].data;
+      glb.texture_image.assign(reinterpret_cast<const char*>(ib.data()) + iv.byteOffset,
+                               iv.byteLength);
+    }
+  }
   return glb;
 }
 

@@ -25,6 +25,9 @@ struct AvatarGlb {
   int num_vertices = 0;
   Eigen::Matrix3Xf neutral;  // POSITION of the mesh, head frame, metres
   bool has_texture = false;
+  // The encoded bytes (PNG or JPEG, as stored) of the base-colour texture's image when
+  // has_texture and the image lives in a buffer view (ours always does); else empty.
+  std::string texture_image;
   bool jaw_baked = false;  // mesh.extras.avatarRig.jawBaked
   internal::JawRigParams jaw;
 };

@@ -133,6 +133,7 @@ TEST(GltfExportTest, TemplateWithoutTextureIsValidAndLoadsBack) {
   ASSERT_EQ(glb->target_names.size(), 52u);
   EXPECT_EQ(glb->target_names[rig::kJawOpen], "jawOpen");
   EXPECT_FALSE(glb->has_texture);
+  EXPECT_TRUE(glb->texture_image.empty());
   EXPECT_LT((glb->neutral - F().mesh.positions).cwiseAbs().maxCoeff(), kRoundTripTolM);
   EXPECT_LT((glb->jaw.pivot_head - F().rig.jaw_pivot_head).norm(), kRoundTripTolM);
   EXPECT_NEAR(glb->jaw.euler_xyz_rad[rig::kJawOpen].x(), F().rig.jaw_euler_rad[rig::kJawOpen].x(), 1e-6);
@@ -157,6 +158,10 @@ TEST(GltfExportTest, TexturedAvatarIsValid) {
   EXPECT_TRUE(glb->has_texture);
   ASSERT_EQ(glb->model.images.size(), 1u);
   EXPECT_EQ(glb->model.images[0].mimeType, "image/png");
+  // The stored image bytes come back as written (motion capture renders the avatar with it).
+  absl::StatusOr<std::string> png = EncodePng(tex);
+  ASSERT_TRUE(png.ok()) << png.status();
+  EXPECT_EQ(glb->texture_image, *png);
 }
 
 TEST(GltfExportTest, AnimatedAvatarIsValidAndDrivesTheJaw) {

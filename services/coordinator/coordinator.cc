@@ -323,6 +323,11 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
   if (!(smooth >= 0 && smooth <= 100)) {
     return absl::InvalidArgumentError("temporal_smoothing_frames must be in [0, 100]");
   }
+  const int32_t calib = request.options().marker_calibration_renders();
+  if (calib < -1 || calib > 2000) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "marker_calibration_renders must be -1 (off), 0 (default) or 1..2000, got ", calib));
+  }
   v1::JobRecordData data;
   v1::Job* job = data.mutable_job();
   job->set_kind(v1::TRACK_MOTION);

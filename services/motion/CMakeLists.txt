@@ -1,7 +1,8 @@
 # Motion worker stages: synth-dataset, refine, regress, solve (regressor, inverse-rendering
 # and landmark solvers), export (METHOD.md §7–9).
 avatar_library(avatar_motion
-  SRCS motion_stages.cc motion_head.cc regress_data.cc refine_stage.cc regress_stage.cc
+  SRCS motion_stages.cc motion_head.cc head_calibration.cc regress_data.cc refine_stage.cc
+       regress_stage.cc
   DEPS avatar_regress avatar_texture avatar_stage avatar_motion_lib avatar_motion_metrics avatar_fit avatar_media avatar_gltf avatar_rig
        avatar_head avatar_render avatar_diffrender avatar_deepfake avatar_face
        nlohmann_json::nlohmann_json)

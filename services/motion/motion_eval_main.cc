@@ -1,6 +1,6 @@
 // motion_eval: synthetic ground truth and stability measurements for motion capture (issue
 // #7). Sub-commands:
-//   make-clip  --texture=T.png --frames=N --fps=25 --out_dir=D [--yaw_max_deg=40] [--seed=1]
+//   make-clip  --texture=T.png|--avatar_glb=A.glb --frames=N --fps=25 --out_dir=D [--yaw_max_deg=40] [--seed=1]
 //              The textured rig at KNOWN, smoothly moving pose and ARKit weights (Catmull-Rom
 //              through random sparse keyframes of the §7 sampler every --key_every frames,
 //              jawOpen redrawn on --jaw_open_fraction of them), 640x480, as D/clip.mp4 plus
@@ -10,14 +10,14 @@
 //   still-clip --image=face.png | --video=V --frame_index=K, --frames=50 --fps=25 --out=still.mp4
 //              One real frame repeated with per-frame sensor noise (+ optional sub-pixel
 //              shake): every change in a solve of it is jitter.
-//   direct     --texture=T.png [--frames=60] [--yaw_max_deg=40] [--seed=1]
-//              [--jaw_open_fraction=0.5] [--marker_calibration=none|TABLE]
+//   direct     --texture=T.png|--avatar_glb=A.glb [--frames=60] [--yaw_max_deg=40] [--seed=1]
+//              [--jaw_open_fraction=0.5] [--marker_calibration=none|head|TABLE]
 //              Renders random rig samples and runs dlib + the landmark fitter in-process;
 //              also the detector's mean disagreement with the true markers per landmark.
-//   calibrate-markers --textures=A.png,B.png,... [--frames=200 per texture] [--seed=1]
+//   calibrate-markers --texture=T.png|--avatar_glb=A.glb [--frames=200] [--seed=1]
 //              [--yaw_max_deg=40] [--jaw_open_fraction=0.5] --out=table.txt
-//              Fits fit::MarkerCalibration to dlib on renders of each texture at known
-//              parameters; prints a JSON report, writes the table for direct.
+//              Fits fit::MarkerCalibration to dlib on renders of the head at known
+//              parameters (seed + 77); prints a JSON report, writes the table for direct.
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -40,6 +40,7 @@
 #include "common/face/head_face_template.h"
 #include "common/fit/expression_fit.h"
 #include "common/fit/marker_calibration.h"
+#include "common/gltf/gltf_load.h"
 #include "common/head/template_head.h"
 #include "common/motion/motion_metrics.h"
 #include "common/motion/performance.h"
@@ -49,10 +50,11 @@
 #include "common/rig/arkit.h"
 #include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
+#include "services/motion/head_calibration.h"
 #include "services/motion/motion_head.h"
 
 ABSL_FLAG(std::string, texture, "", "face texture PNG in the head's UV atlas (make-clip, direct)");
-ABSL_FLAG(int, frames, 0, "frames (default: make-clip 100, still-clip 50, direct 60, calibrate-markers 200 per texture)");
+ABSL_FLAG(int, frames, 0, "frames (default: make-clip 100, still-clip 50, direct 60, calibrate-markers 200)");
 ABSL_FLAG(double, fps, 25, "frame rate of the written clip");
 ABSL_FLAG(double, yaw_max_deg, 40, "largest |yaw| sampled (dlib's detector is frontal)");
 ABSL_FLAG(int, seed, 1, "sampler seed");
@@ -76,11 +78,13 @@ ABSL_FLAG(int, frame_index, 10, "still-clip: frame of --video to use");
 ABSL_FLAG(double, noise_sigma, 2.0, "still-clip: per-pixel Gaussian sensor noise (8-bit levels)");
 ABSL_FLAG(double, shake_px, 0.0, "still-clip: uniform random sub-pixel shift per frame, +-px");
 ABSL_FLAG(std::string, out, "", "still-clip: output video path; calibrate-markers: the table");
-ABSL_FLAG(std::string, textures, "",
-          "calibrate-markers: comma-separated face textures (other subjects than the evaluation's)");
+ABSL_FLAG(std::string, avatar_glb, "",
+          "make-clip, direct, calibrate-markers: render this avatar GLB (its mesh and texture) "
+          "instead of the template with --texture");
 ABSL_FLAG(std::string, marker_calibration, "none",
-          "direct: the landmark fitter's marker calibration: none (plain marker definitions) or "
-          "a table file from calibrate-markers");
+          "direct: the landmark fitter's marker calibration: none (plain marker definitions), "
+          "head (TrackMotion's: renders of the same head at other poses) or a table file from "
+          "calibrate-markers");
 
 namespace avatar {
 namespace {
@@ -120,19 +124,30 @@ struct TexturedHead {
   render::Renderer renderer;
   Eigen::Matrix3Xf posed;
 
-  absl::Status Load(const std::string& texture_path) {
-    cv::Mat tex = cv::imread(texture_path, cv::IMREAD_COLOR);
-    if (tex.empty()) return absl::InvalidArgumentError("--texture: cannot read the image " + texture_path);
-    ASSIGN_OR_RETURN(texture, texture::TextureFromBgr8(tex));
+  // --avatar_glb: the avatar's own mesh and texture; else the template with --texture.
+  absl::Status LoadFromFlags() {
     ASSIGN_OR_RETURN(mesh, head::LoadTemplateHead());
+    const std::string glb_path = absl::GetFlag(FLAGS_avatar_glb);
+    cv::Mat tex;
+    if (!glb_path.empty()) {
+      ASSIGN_OR_RETURN(gltf::AvatarGlb glb, gltf::LoadAvatarGlb(glb_path));
+      if (glb.num_vertices != mesh.num_vertices() || glb.texture_image.empty()) {
+        return absl::InvalidArgumentError("--avatar_glb: not one of our textured avatars: " + glb_path);
+      }
+      mesh.positions = glb.neutral;
+      tex = cv::imdecode(std::vector<uchar>(glb.texture_image.begin(), glb.texture_image.end()),
+                         cv::IMREAD_COLOR);
+    } else {
+      tex = cv::imread(absl::GetFlag(FLAGS_texture), cv::IMREAD_COLOR);
+    }
+    if (tex.empty()) {
+      return absl::InvalidArgumentError("cannot read the texture (--texture=PNG or --avatar_glb=GLB)");
+    }
+    ASSIGN_OR_RETURN(texture, texture::TextureFromBgr8(tex));
     ASSIGN_OR_RETURN(rig, rig::BuildArkitRig(mesh));
     render_mesh.uvs = mesh.uvs;
     render_mesh.triangles = mesh.triangles;
-    options.background = Eigen::Vector3f(0.35f, 0.45f, 0.55f);
-    options.ambient = 0.6f;
-    options.diffuse = 0.4f;
-    options.output_segmentation = options.output_uv = options.output_depth = false;
-    options.output_normals = options.output_triangle_ids = false;
+    options = TexturedHeadRenderOptions();
     return absl::OkStatus();
   }
 
@@ -240,7 +255,7 @@ absl::Status MakeClip() {
   if (!(fps >= 5 && fps <= 120)) return absl::InvalidArgumentError("--fps must be in [5, 120]");
   if (key_every < 2) return absl::InvalidArgumentError("--key_every must be >= 2");
   TexturedHead head;
-  RETURN_IF_ERROR(head.Load(absl::GetFlag(FLAGS_texture)));
+  RETURN_IF_ERROR(head.LoadFromFlags());
 
   // Keyframes: the §7 sampler's sparse expressions and truncated-Gaussian poses, plus a few
   // cm of head translation; one extra key before and two after for the spline.
@@ -444,9 +459,22 @@ absl::StatusOr<std::vector<motion::FrameSolve>> RandomFrames(int count, uint64_t
   return frames;
 }
 
-absl::StatusOr<fit::MarkerCalibration> CalibrationFlag() {
+// The service's calibration of `head` (HeadCalibrationOptions defaults, `renders` renders;
+// seed --seed + 77, so never the poses `direct` evaluates on).
+absl::StatusOr<fit::MarkerCalibration> Calibrate(const TexturedHead& head, int renders,
+                                                 fit::MarkerCalibrationReport* report) {
+  HeadCalibrationOptions o;
+  o.renders = renders;
+  o.seed = absl::GetFlag(FLAGS_seed) + 77;
+  o.yaw_max_deg = absl::GetFlag(FLAGS_yaw_max_deg);
+  o.jaw_open_fraction = absl::GetFlag(FLAGS_jaw_open_fraction);
+  return CalibrateHeadMarkers(head.mesh, head.rig, head.texture, o, report);
+}
+
+absl::StatusOr<fit::MarkerCalibration> CalibrationFlag(const TexturedHead& head) {
   const std::string v = absl::GetFlag(FLAGS_marker_calibration);
   if (v == "none") return fit::MarkerCalibration();
+  if (v == "head") return Calibrate(head, HeadCalibrationOptions{}.renders, nullptr);
   std::ifstream in(v);
   if (!in) return absl::NotFoundError("--marker_calibration: cannot read " + v);
   std::stringstream ss;
@@ -457,7 +485,7 @@ absl::StatusOr<fit::MarkerCalibration> CalibrationFlag() {
 // In-process: render each random sample, detect afresh (no tracking), fit landmarks.
 absl::Status Direct() {
   TexturedHead head;
-  RETURN_IF_ERROR(head.Load(absl::GetFlag(FLAGS_texture)));
+  RETURN_IF_ERROR(head.LoadFromFlags());
   ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
   ASSIGN_OR_RETURN(motion::LandmarkReprojector reprojector,
                    motion::LandmarkReprojector::Create(head.mesh, head.rig));
@@ -466,7 +494,7 @@ absl::Status Direct() {
   ASSIGN_OR_RETURN(std::vector<motion::FrameSolve> frames,
                    RandomFrames(FramesFlag(60), absl::GetFlag(FLAGS_seed)));
   fit::ExpressionFitOptions fo;
-  ASSIGN_OR_RETURN(fo.calibration, CalibrationFlag());
+  ASSIGN_OR_RETURN(fo.calibration, CalibrationFlag(head));
   motion::Performance truth, solved;
   truth.fps = solved.fps = 25;
   double truth_reproj = 0, solve_reproj = 0;
@@ -520,49 +548,24 @@ absl::Status Direct() {
   return absl::OkStatus();
 }
 
-// Renders each texture at random known parameters, detects with dlib and fits the marker
-// calibration to the detections.
+// Renders the head at random known parameters, detects with dlib and fits the marker
+// calibration to the detections (what TrackMotion does for an avatar, services/motion
+// head_calibration.h).
 absl::Status CalibrateMarkersCmd() {
   const std::string out_path = absl::GetFlag(FLAGS_out);
   if (out_path.empty()) return absl::InvalidArgumentError("calibrate-markers needs --out=table.txt");
-  std::vector<std::string> textures = absl::StrSplit(absl::GetFlag(FLAGS_textures), ',', absl::SkipEmpty());
-  if (textures.empty()) return absl::InvalidArgumentError("calibrate-markers needs --textures=A.png,...");
-  ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
-  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
-  const double fov = fit::RigidFitOptions{}.fov_x_deg;
-  std::vector<fit::MarkerCalibrationSample> samples;
   TexturedHead head;
-  for (size_t ti = 0; ti < textures.size(); ++ti) {
-    RETURN_IF_ERROR(head.Load(textures[ti]));
-    ASSIGN_OR_RETURN(std::vector<motion::FrameSolve> frames,
-                     RandomFrames(FramesFlag(200), absl::GetFlag(FLAGS_seed) + 7919 * ti));
-    for (const motion::FrameSolve& t : frames) {
-      ASSIGN_OR_RETURN(cv::Mat frame, head.Render(t, kClipWidth, kClipHeight));
-      face::FaceAnalyzer analyzer(model, tmpl);
-      ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(frame, 0));
-      if (!fa.has_landmarks) continue;
-      fit::MarkerCalibrationSample s;
-      s.camera = render::Camera::FromFov(kClipWidth, kClipHeight, fov, CameraFromPose(t));
-      s.positions = head.posed;  // S(w) of the render
-      s.jaw_open = t.weights[rig::kJawOpen];
-      s.detected_px = fa.landmarks;
-      samples.push_back(std::move(s));
-    }
-  }
-  ASSIGN_OR_RETURN(fit::RigidFitContext context, fit::RigidFitContext::Create(head.mesh));
+  RETURN_IF_ERROR(head.LoadFromFlags());
   fit::MarkerCalibrationReport rep;
-  ASSIGN_OR_RETURN(fit::MarkerCalibration c,
-                   fit::CalibrateMarkers(context, samples, fit::MarkerCalibrationOptions{}, &rep));
+  ASSIGN_OR_RETURN(fit::MarkerCalibration c, Calibrate(head, FramesFlag(200), &rep));
   std::ofstream out(out_path);
-  out << "# motion_eval calibrate-markers --textures=" << absl::GetFlag(FLAGS_textures)
-      << " --frames=" << FramesFlag(200) << " --seed=" << absl::GetFlag(FLAGS_seed)
-      << " --yaw_max_deg=" << absl::GetFlag(FLAGS_yaw_max_deg)
-      << " --jaw_open_fraction=" << absl::GetFlag(FLAGS_jaw_open_fraction) << "\n"
+  out << "# motion_eval calibrate-markers --texture=" << absl::GetFlag(FLAGS_texture)
+      << " --avatar_glb=" << absl::GetFlag(FLAGS_avatar_glb) << " --frames=" << FramesFlag(200)
+      << " --seed=" << absl::GetFlag(FLAGS_seed) << "\n"
       << "# k constant(x y z) per_jaw_open(x y z), metres, head frame\n"
       << c.ToText();
   if (!out.good()) return absl::InternalError("cannot write " + out_path);
-  json r = {{"textures", textures},
-            {"renders", rep.samples},
+  json r = {{"renders", rep.samples},
             {"used", rep.samples_used},
             {"rms_iod_before", rep.rms_iod_before},
             {"rms_iod_after", rep.rms_iod_after},

@@ -3,10 +3,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "absl/strings/str_cat.h"
 #include "common/gltf/gltf_export.h"
 #include "common/gltf/gltf_load.h"
 #include "common/head/template_head.h"
+#include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
 
 namespace avatar {
@@ -61,6 +64,14 @@ absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx) {
     }
     h.mesh.positions = parsed->neutral;
     h.is_avatar = true;
+    if (!parsed->texture_image.empty()) {
+      const std::vector<uchar> bytes(parsed->texture_image.begin(), parsed->texture_image.end());
+      const cv::Mat bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
+      if (bgr.empty()) {
+        return absl::FailedPreconditionError("the avatar's texture image cannot be decoded");
+      }
+      ASSIGN_OR_RETURN(h.texture, texture::TextureFromBgr8(bgr));
+    }
   }
   ASSIGN_OR_RETURN(h.rig, rig::BuildArkitRig(h.mesh));
   if (!h.is_avatar) {

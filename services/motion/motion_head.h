@@ -3,6 +3,7 @@
 #ifndef AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
 #define AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
 
+#include <optional>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -10,6 +11,7 @@
 
 #include "common/head/head_mesh.h"
 #include "common/motion/performance.h"
+#include "common/render/render_mesh.h"
 #include "common/rig/rig.h"
 #include "services/stage/stage.h"
 
@@ -20,9 +22,12 @@ struct MotionHead {
   rig::Rig rig;
   std::string glb;  // the GLB to animate: the avatar's, or the exported template
   bool is_avatar = false;
+  // The avatar's base-colour texture, decoded from its GLB (none for the template).
+  std::optional<render::Texture> texture;
 };
 
-// FAILED_PRECONDITION when the avatar's GLB is not one of ours (no rig, other topology).
+// FAILED_PRECONDITION when the avatar's GLB is not one of ours (no rig, other topology) or
+// its texture image cannot be decoded.
 absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx);
 
 // cam_from_head (a fit's camera) <-> the performance pose (motion/performance.h: parent =

@@ -282,6 +282,37 @@ absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& optio
   return result;
 }
 
+absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,
+                                                               const v1::StageRequest& request,
+                                                               const MotionHead& head,
+                                                               json* report) {
+  fit::ExpressionFitOptions fo = options.landmark_fit;
+  HeadCalibrationOptions co = options.marker_calibration;
+  if (request.motion_options().marker_calibration_renders() != 0) {
+    co.renders = std::max(0, request.motion_options().marker_calibration_renders());
+  }
+  if (!head.texture || co.renders == 0) {
+    *report = {{"applied", false},
+               {"reason", head.texture ? "turned off (renders = 0)"
+                                       : "the template head has no texture to render"}};
+    return fo;
+  }
+  fit::MarkerCalibrationReport rep;
+  auto c = CalibrateHeadMarkers(head.mesh, head.rig, *head.texture, co, &rep);
+  if (!c.ok() && c.status().code() != absl::StatusCode::kFailedPrecondition) return c.status();
+  *report = {{"applied", c.ok()},
+             {"renders", rep.samples},
+             {"renders_with_face", rep.samples_used}};
+  if (!c.ok()) {
+    (*report)["reason"] = std::string(c.status().message());
+    return fo;
+  }
+  (*report)["rms_iod_before"] = rep.rms_iod_before;
+  (*report)["rms_iod_after"] = rep.rms_iod_after;
+  fo.calibration = *std::move(c);
+  return fo;
+}
+
 absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, const StageContext& ctx) {
   const std::string solver = EffectiveSolver(*ctx.request);
   if (!SolverAvailable(solver)) {
@@ -293,6 +324,10 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   ASSIGN_OR_RETURN(json analysis, GetJson(ctx.store, analysis_key));
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
   ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
+  json calibration_report;
+  if (head.texture) ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
+  ASSIGN_OR_RETURN(const fit::ExpressionFitOptions fit_options,
+                   LandmarkFitOptionsFor(options, *ctx.request, head, &calibration_report));
   std::map<int, const json*> by_frame;
   for (const json& f : analysis.at("frames")) by_frame[f.value("frame", -1)] = &f;
 
@@ -327,7 +362,7 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
       fit::Landmarks68 lm;
       const json& pts = it->second->at("landmarks");
       for (int k = 0; k < 68; ++k) lm[k] = {pts[k][0].get<double>(), pts[k][1].get<double>()};
-      auto fitted = fitter.Fit(lm, fe.width, fe.height, options.landmark_fit, last_pose, last_weights);
+      auto fitted = fitter.Fit(lm, fe.width, fe.height, fit_options, last_pose, last_weights);
       if (fitted.ok()) {
         fs.face_found = true;
         PoseFromCamera(fitted->pose.camera.cam_from_world, &fs);
@@ -372,7 +407,8 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
                      {"mean_fit_rms_iod", rms_sum / found},
                      {"mean_seg_loss_before", seg_model ? ir_loss_before / found : 0.0},
                      {"mean_seg_loss_after", seg_model ? ir_loss_after / found : 0.0},
-                     {"frames_refined_by_inverse_rendering", ir_improved}});
+                     {"frames_refined_by_inverse_rendering", ir_improved},
+                     {"marker_calibration", calibration_report}});
 }
 
 absl::StatusOr<StageResult> RunMotionExportStage(const MotionStageOptions& options,

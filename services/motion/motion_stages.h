@@ -12,12 +12,16 @@
 
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "common/diffrender/inverse_render.h"
 #include "common/fit/expression_fit.h"
 #include "common/motion/dataset_expansion.h"
 #include "common/motion/preview_video.h"
 #include "common/motion/random_rig_set.h"
 #include "common/regress/regressor.h"
+#include "services/motion/head_calibration.h"
+#include "services/motion/motion_head.h"
 #include "services/stage/stage.h"
 
 namespace avatar {
@@ -32,6 +36,10 @@ struct MotionStageOptions {
   }();
   diffrender::InverseRenderOptions inverse_rendering;
   fit::ExpressionFitOptions landmark_fit;
+  // Calibrates landmark_fit's markers to dlib on renders of the avatar (its mesh and texture)
+  // before the landmark solves (solve, refine's gap solves); the template head has no
+  // texture and is fitted uncalibrated. renders = 0 turns it off.
+  HeadCalibrationOptions marker_calibration;
   motion::PreviewOptions preview;
   // Preview frames rendered per second of video at most (all frames below this rate).
   double preview_max_fps = 30;
@@ -62,6 +70,15 @@ bool IsRegressHeldOut(int usable_index, int every);
 std::string EffectiveSolver(const v1::StageRequest& request);
 // Whether this build can run the named solver.
 bool SolverAvailable(const std::string& solver);
+
+// options.landmark_fit with the head's marker calibration (options.marker_calibration, its
+// render count overridden by the request's MotionOptions.marker_calibration_renders) when
+// the head has a texture; *report gets what was done. A calibration that cannot run (dlib
+// finds no face in the renders) falls back to the plain markers, noted in the report.
+absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,
+                                                               const v1::StageRequest& request,
+                                                               const MotionHead& head,
+                                                               nlohmann::json* report);
 
 void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* registry);
 

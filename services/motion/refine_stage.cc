@@ -108,11 +108,14 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
   // Gap solves by the landmark fitter, then their expansion.
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
   ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
+  nlohmann::json calibration_report;
+  ASSIGN_OR_RETURN(const fit::ExpressionFitOptions fit_options,
+                   LandmarkFitOptionsFor(options, *ctx.request, head, &calibration_report));
   std::vector<motion::RigSample> gap_solves;
   for (int g : gaps) {
     RETURN_IF_ERROR(CheckCancel(ctx));
     const AnalysedFrame& f = frames.frames[g];
-    auto fitted = fitter.Fit(f.landmarks, f.width, f.height, options.landmark_fit);
+    auto fitted = fitter.Fit(f.landmarks, f.width, f.height, fit_options);
     if (!fitted.ok()) continue;  // a frame the fitter cannot explain adds nothing
     motion::FrameSolve pose;
     PoseFromCamera(fitted->pose.camera.cam_from_world, &pose);
@@ -191,7 +194,8 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
                            {"candidates", candidates.size()},
                            {"candidates_pruned", pruned},
                            {"added", added},
-                           {"synthetic_out", n_synth - static_cast<int>(dropped.size()) + added}}));
+                           {"synthetic_out", n_synth - static_cast<int>(dropped.size()) + added},
+                           {"marker_calibration", calibration_report}}));
   result.outputs["dataset"] = prefix;
   result.AddArtifact("refine/manifest.json", manifest.key, "application/json");
   result.AddArtifact("refine/report.json", report_key, "application/json");

@@ -218,6 +218,13 @@ TEST_F(BadInputTest, BadJobRequestsCreateNoJob) {
   mo.set_solver("magic");
   auto badsolver = client_->TrackMotion(video->video_id(), "", mo);
   EXPECT_EQ(badsolver.status().code(), absl::StatusCode::kInvalidArgument);
+  v1::MotionOptions calib;
+  calib.set_marker_calibration_renders(-5);
+  auto badcalib = client_->TrackMotion(video->video_id(), "", calib);
+  EXPECT_EQ(badcalib.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(badcalib.status().message().find("marker_calibration_renders must be -1 (off)"),
+            std::string::npos)
+      << badcalib.status();
   auto badavatar = client_->TrackMotion(video->video_id(), "avt_0123456789abcdef", {});
   EXPECT_EQ(badavatar.status().code(), absl::StatusCode::kNotFound);
   auto jobs = client_->ListJobs();

@@ -122,6 +122,26 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_GE(ev["held_out_frames"].get<int>(), 5);
   EXPECT_GT(ev["mean_psnr_baseline_db"].get<double>(), 15.0);  // the fitted head lands on the face
   EXPECT_GT(ev["mean_psnr_ours_db"].get<double>(), 10.0);
+
+  // Motion capture on this avatar calibrates the landmark markers on renders of its mesh and
+  // texture first (services/motion/head_calibration.h), and that lowers the detector's
+  // disagreement with the markers on those renders.
+  v1::MotionOptions mo;
+  mo.set_solver("landmarks");
+  mo.set_marker_calibration_renders(40);
+  auto track = client->TrackMotion(video->video_id(), final_job->avatar_id(), mo);
+  ASSERT_TRUE(track.ok()) << track.status();
+  auto tracked = client->Wait(track->job_id());
+  ASSERT_TRUE(tracked.ok()) << tracked.status();
+  ASSERT_EQ(tracked->state(), v1::SUCCEEDED) << tracked->DebugString();
+  ASSERT_TRUE(client->Download(track->job_id(), "solve/report.json", out.path() + "/r.json").ok());
+  auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
+  const auto& calib = report["marker_calibration"];
+  ASSERT_TRUE(calib["applied"].get<bool>()) << calib.dump();
+  EXPECT_EQ(calib["renders"], 40);
+  EXPECT_GE(calib["renders_with_face"].get<int>(), 10);
+  EXPECT_LT(calib["rms_iod_after"].get<double>(), calib["rms_iod_before"].get<double>());
+  EXPECT_EQ(report["frames_with_face"], 75);
 }
 
 TEST(PlatformTest, AnalyzeAndCurateProduceDatasets) {
@@ -272,6 +292,11 @@ TEST(PlatformTest, TrackMotionWithLandmarkSolver) {
   auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
   EXPECT_EQ(report["frames_with_face"], 75);
   EXPECT_LT(report["mean_fit_rms_iod"].get<double>(), 0.06);
+  // The template has no texture to calibrate the markers on.
+  EXPECT_FALSE(report["marker_calibration"]["applied"].get<bool>());
+  EXPECT_NE(report["marker_calibration"]["reason"].get<std::string>().find("no texture"),
+            std::string::npos)
+      << report["marker_calibration"].dump();
   // The solver-independent metric agrees with the fitter's own on these frames.
   EXPECT_EQ(report["landmark_rms_iod_frames"], 75);
   EXPECT_LT(report["landmark_rms_iod"].get<double>(), 0.06);

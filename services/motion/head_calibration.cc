@@ -1,0 +1,104 @@
+#include "services/motion/head_calibration.h"
+
+#include <random>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "common/face/face_analyzer.h"
+#include "common/face/head_face_template.h"
+#include "common/motion/performance.h"
+#include "common/motion/random_rig_set.h"
+#include "common/render/renderer.h"
+#include "common/rig/arkit.h"
+#include "common/texture/texture_image.h"
+#include "common/util/status_macros.h"
+#include "services/motion/motion_head.h"
+
+namespace avatar {
+
+absl::Status HeadCalibrationOptions::Validate() const {
+  if (renders < 0) return absl::InvalidArgumentError("HeadCalibrationOptions.renders must be >= 0");
+  if (!(yaw_max_deg > 0 && yaw_max_deg <= 80)) {
+    return absl::InvalidArgumentError("HeadCalibrationOptions.yaw_max_deg must be in (0, 80]");
+  }
+  if (!(jaw_open_fraction >= 0 && jaw_open_fraction <= 1)) {
+    return absl::InvalidArgumentError("HeadCalibrationOptions.jaw_open_fraction must be in [0, 1]");
+  }
+  if (width < 64 || height < 64) {
+    return absl::InvalidArgumentError("HeadCalibrationOptions: renders must be >= 64x64");
+  }
+  return fit.Validate();
+}
+
+render::RenderOptions TexturedHeadRenderOptions() {
+  render::RenderOptions ro;
+  ro.background = Eigen::Vector3f(0.35f, 0.45f, 0.55f);
+  ro.ambient = 0.6f;
+  ro.diffuse = 0.4f;
+  ro.output_segmentation = ro.output_uv = ro.output_depth = false;
+  ro.output_normals = ro.output_triangle_ids = false;
+  return ro;
+}
+
+absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
+    const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
+    const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report) {
+  RETURN_IF_ERROR(options.Validate());
+  RETURN_IF_ERROR(texture.Validate());
+  if (rig.num_vertices() != mesh.num_vertices()) {
+    return absl::InvalidArgumentError(absl::StrCat("rig (", rig.num_vertices(),
+                                                   " vertices) does not match the mesh (",
+                                                   mesh.num_vertices(), ")"));
+  }
+  motion::RandomRigSetOptions so;
+  so.count = std::max(options.renders, 1);
+  so.seed = options.seed;
+  so.yaw_max_deg = options.yaw_max_deg;
+  so.yaw_sigma_deg = options.yaw_max_deg / 2;
+  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
+  ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
+  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
+  ASSIGN_OR_RETURN(fit::RigidFitContext context, fit::RigidFitContext::Create(mesh));
+
+  render::RenderMesh render_mesh;
+  render_mesh.uvs = mesh.uvs;
+  render_mesh.triangles = mesh.triangles;
+  const render::RenderOptions ro = TexturedHeadRenderOptions();
+  render::Renderer renderer;
+  std::mt19937_64 rng(options.seed + 2000);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const double fov = fit::RigidFitOptions{}.fov_x_deg;
+
+  std::vector<fit::MarkerCalibrationSample> calib;
+  for (int i = 0; i < options.renders; ++i) {
+    const motion::RigSample& s = samples[i];
+    Eigen::VectorXf w = s.weights;
+    if (unit(rng) < options.jaw_open_fraction) w(rig::kJawOpen) = static_cast<float>(unit(rng));
+    motion::FrameSolve f;
+    f.face_found = true;
+    f.pitch_deg = s.pitch_deg;
+    f.yaw_deg = s.yaw_deg;
+    f.roll_deg = s.roll_deg;
+    f.translation_m = Eigen::Vector3d(0.0, 0.0, -0.6);
+    fit::MarkerCalibrationSample cs;
+    RETURN_IF_ERROR(rig::EvaluateRig(rig, w, &cs.positions));
+    cs.camera = render::Camera::FromFov(options.width, options.height, fov, CameraFromPose(f));
+    cs.jaw_open = w(rig::kJawOpen);
+    render_mesh.positions = cs.positions;
+    render::RenderOutputs out;
+    RETURN_IF_ERROR(renderer.Render(render_mesh, cs.camera, &texture, nullptr, ro, {}, &out));
+    const cv::Mat bgr = texture::Bgr8FromRgb(out.color);
+    face::FaceAnalyzer analyzer(model, tmpl);  // no track: each render detected afresh
+    ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(bgr, 0));
+    if (!fa.has_landmarks) continue;
+    cs.detected_px = fa.landmarks;
+    calib.push_back(std::move(cs));
+  }
+  fit::MarkerCalibrationReport rep;
+  auto c = fit::CalibrateMarkers(context, calib, options.fit, &rep);
+  rep.samples = options.renders;  // renders, including those dlib found no face in
+  if (report != nullptr) *report = rep;
+  return c;
+}
+
+}  // namespace avatar

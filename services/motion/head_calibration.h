@@ -1,0 +1,47 @@
+// Marker calibration of the head a TrackMotion job animates (fit/marker_calibration.h): the
+// avatar's own mesh and texture rendered at random KNOWN pose and weights, dlib run on each
+// render, and the per-landmark offsets fitted to its detections. A captured texture paints
+// the subject's lips and eyes a few millimetres off the template's markers, and the landmark
+// solver otherwise absorbs that by bending pose and weights (docs/PERFORMANCE.md).
+#ifndef AVATAR_SERVICES_MOTION_HEAD_CALIBRATION_H_
+#define AVATAR_SERVICES_MOTION_HEAD_CALIBRATION_H_
+
+#include <cstdint>
+
+#include "absl/status/statusor.h"
+#include "common/fit/marker_calibration.h"
+#include "common/head/head_mesh.h"
+#include "common/render/render_mesh.h"
+#include "common/render/renderer.h"
+#include "common/rig/rig.h"
+
+namespace avatar {
+
+struct HeadCalibrationOptions {
+  int renders = 150;  // 0: no calibration
+  uint64_t seed = 1;
+  // Poses and weights: the §7 sampler (motion::RandomRigSetOptions) with |yaw| <= this
+  // (sigma half of it: dlib's detector is frontal), jawOpen redrawn uniform in [0, 1] on
+  // jaw_open_fraction of the renders (the sampler opens the jaw rarely).
+  double yaw_max_deg = 40;
+  double jaw_open_fraction = 0.5;
+  // Render size and lens: the landmark solver's default lens (fit::RigidFitOptions) at 0.6 m.
+  int width = 640;
+  int height = 480;
+  fit::MarkerCalibrationOptions fit;
+  absl::Status Validate() const;
+};
+
+// Lighting and outputs of the textured renders (colour only, flat-ish light on a blue-grey
+// background, like the GRID clips); motion_eval's synthetic clips use the same.
+render::RenderOptions TexturedHeadRenderOptions();
+
+// INVALID_ARGUMENT for bad options, a rig that does not match the mesh or an invalid
+// texture; FAILED_PRECONDITION when dlib finds the face in fewer than 10 renders.
+absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
+    const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
+    const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report = nullptr);
+
+}  // namespace avatar
+
+#endif  // AVATAR_SERVICES_MOTION_HEAD_CALIBRATION_H_
