@@ -128,7 +128,8 @@ absl::StatusOr<LandmarkReprojector> LandmarkReprojector::Create(const head::Head
 
 absl::StatusOr<LandmarkReprojectionResult> LandmarkReprojector::Evaluate(
     const FrameSolve& frame, int width, int height, double fov_x_deg,
-    const fit::Landmarks68& detected_px, const std::vector<int>& landmarks) const {
+    const fit::Landmarks68& detected_px, const std::vector<int>& landmarks,
+    const fit::MarkerCalibration* calibration) const {
   if (!frame.face_found) return absl::InvalidArgumentError("the frame has no face to reproject");
   RETURN_IF_ERROR(fit::CheckLandmarks(detected_px, width, height));
   if (!(fov_x_deg > 0 && fov_x_deg < 180)) {
@@ -151,12 +152,15 @@ absl::StatusOr<LandmarkReprojectionResult> LandmarkReprojector::Evaluate(
   const render::Camera camera =
       render::Camera::FromFov(width, height, fov_x_deg, CamFromHeadOfPose(frame));
   const auto markers = fit::PickMarkers(jaw_rows_, positions, camera);
+  const fit::MarkerOffsets68 offsets = calibration != nullptr
+                                           ? calibration->OffsetsAt(w(rig::kJawOpen))
+                                           : fit::ZeroMarkerOffsets();
   LandmarkReprojectionResult r;
   for (auto& d : r.residual_px) d.setZero();
   double sum_sq = 0;
   for (int l : landmarks) {
     const Eigen::Vector3d x_cam =
-        camera.cam_from_world * head::EvalSurfacePoint(positions, markers[l]);
+        camera.cam_from_world * (head::EvalSurfacePoint(positions, markers[l]) + offsets[l]);
     if (!(x_cam.z() > camera.near_m)) {
       return absl::InvalidArgumentError(
           absl::StrCat("landmark ", l, " is behind the camera for this pose (z = ", x_cam.z(), " m)"));

@@ -11,6 +11,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/fit/marker_calibration.h"
 #include "common/fit/rigid_fit.h"
 #include "common/head/head_mesh.h"
 #include "common/head/landmarks68.h"
@@ -87,10 +88,13 @@ class LandmarkReprojector {
   // CamFromHeadOfPose(frame)) and compares with `detected_px`. `landmarks`: the dlib indices
   // used (default all 68, as fit::ExpressionFitOptions). INVALID_ARGUMENT for a frame
   // without a face, bad landmarks/size/fov/indices, or a marker behind the camera.
+  // `calibration` (may be null: plain markers) moves each marker as the landmark fitter did
+  // (fit/marker_calibration.h, at the frame's jawOpen).
   absl::StatusOr<LandmarkReprojectionResult> Evaluate(
       const FrameSolve& frame, int width, int height, double fov_x_deg,
       const fit::Landmarks68& detected_px,
-      const std::vector<int>& landmarks = fit::AllLandmarks()) const;
+      const std::vector<int>& landmarks = fit::AllLandmarks(),
+      const fit::MarkerCalibration* calibration = nullptr) const;
 
  private:
   LandmarkReprojector(const head::HeadMesh& mesh, const rig::Rig& rig) : mesh_(&mesh), rig_(&rig) {}

@@ -214,6 +214,24 @@ TEST_F(LandmarkReprojectionTest, ExactLandmarksReprojectToZeroAndPerturbedPosesD
   EXPECT_NEAR(all->rms_iod, all->rms_px / fit::InterOcularPx(lm), 1e-12);
 }
 
+TEST_F(LandmarkReprojectionTest, CalibratedMarkersMoveWithTheCalibration) {
+  const FrameSolve truth = TruePose();
+  const fit::Landmarks68 lm = Project(truth, 0, 1);
+  absl::StatusOr<LandmarkReprojector> rep = LandmarkReprojector::Create(*mesh_, *rig_);
+  ASSERT_TRUE(rep.ok()) << rep.status();
+  fit::MarkerCalibration c;
+  c.constant[57] = Eigen::Vector3d(0, 0.004, 0);      // 4 mm
+  c.per_jaw_open[57] = Eigen::Vector3d(0, 0.005, 0);  // + 2 mm at this frame's jawOpen 0.4
+  auto plain = rep->Evaluate(truth, kWidth, kHeight, kFovXDeg, lm);
+  auto moved = rep->Evaluate(truth, kWidth, kHeight, kFovXDeg, lm, fit::AllLandmarks(), &c);
+  ASSERT_TRUE(plain.ok() && moved.ok());
+  // Only landmark 57 moves, by ~6 mm seen from 0.6 m: a few pixels at this focal length.
+  EXPECT_LT(plain->residual_px[57].norm(), 0.05);
+  EXPECT_GT(moved->residual_px[57].norm(), 3.0);
+  EXPECT_NEAR(moved->residual_px[30].norm(), plain->residual_px[30].norm(), 1e-9);
+  EXPECT_GT(moved->rms_iod, plain->rms_iod);
+}
+
 TEST_F(LandmarkReprojectionTest, PixelNoiseShowsUpAsItsRms) {
   constexpr double kNoisePx = 1.0;  // per coordinate: RMS distance sqrt(2) px
   const FrameSolve truth = TruePose();

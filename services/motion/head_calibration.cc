@@ -30,6 +30,17 @@ absl::Status HeadCalibrationOptions::Validate() const {
   return fit.Validate();
 }
 
+motion::FrameSolve FrameOfSample(const motion::RigSample& s) {
+  motion::FrameSolve f;
+  f.face_found = true;
+  f.pitch_deg = s.pitch_deg;
+  f.yaw_deg = s.yaw_deg;
+  f.roll_deg = s.roll_deg;
+  f.translation_m = Eigen::Vector3d(0.0, 0.0, -0.6);
+  for (int i = 0; i < motion::kNumWeights; ++i) f.weights[i] = s.weights[i];
+  return f;
+}
+
 render::RenderOptions TexturedHeadRenderOptions() {
   render::RenderOptions ro;
   ro.background = Eigen::Vector3f(0.35f, 0.45f, 0.55f);
@@ -74,12 +85,7 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     const motion::RigSample& s = samples[i];
     Eigen::VectorXf w = s.weights;
     if (unit(rng) < options.jaw_open_fraction) w(rig::kJawOpen) = static_cast<float>(unit(rng));
-    motion::FrameSolve f;
-    f.face_found = true;
-    f.pitch_deg = s.pitch_deg;
-    f.yaw_deg = s.yaw_deg;
-    f.roll_deg = s.roll_deg;
-    f.translation_m = Eigen::Vector3d(0.0, 0.0, -0.6);
+    const motion::FrameSolve f = FrameOfSample(s);
     fit::MarkerCalibrationSample cs;
     RETURN_IF_ERROR(rig::EvaluateRig(rig, w, &cs.positions));
     cs.camera = render::Camera::FromFov(options.width, options.height, fov, CameraFromPose(f));

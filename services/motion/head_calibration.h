@@ -11,6 +11,8 @@
 #include "absl/status/statusor.h"
 #include "common/fit/marker_calibration.h"
 #include "common/head/head_mesh.h"
+#include "common/motion/performance.h"
+#include "common/motion/random_rig_set.h"
 #include "common/render/render_mesh.h"
 #include "common/render/renderer.h"
 #include "common/rig/rig.h"
@@ -31,6 +33,10 @@ struct HeadCalibrationOptions {
   fit::MarkerCalibrationOptions fit;
   absl::Status Validate() const;
 };
+
+// A random rig sample (the §7 sampler) as a frame: its pose and weights, the head 0.6 m in
+// front of the lens.
+motion::FrameSolve FrameOfSample(const motion::RigSample& sample);
 
 // Lighting and outputs of the textured renders (colour only, flat-ish light on a blue-grey
 // background, like the GRID clips); motion_eval's synthetic clips use the same.

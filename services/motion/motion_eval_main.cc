@@ -171,17 +171,6 @@ struct TexturedHead {
   }
 };
 
-motion::FrameSolve FrameOfSample(const motion::RigSample& s) {
-  motion::FrameSolve f;
-  f.face_found = true;
-  f.pitch_deg = s.pitch_deg;
-  f.yaw_deg = s.yaw_deg;
-  f.roll_deg = s.roll_deg;
-  f.translation_m = Eigen::Vector3d(0.0, 0.0, -0.6);
-  for (int i = 0; i < motion::kNumWeights; ++i) f.weights[i] = s.weights[i];
-  return f;
-}
-
 // Catmull-Rom through p0..p3 at t in [0, 1] between p1 and p2.
 double CatmullRom(double p0, double p1, double p2, double p3, double t) {
   return 0.5 * (2 * p1 + (p2 - p0) * t + (2 * p0 - 5 * p1 + 4 * p2 - p3) * t * t +

@@ -116,9 +116,12 @@ void ApplyInverseRendering(const diffrender::FrameSolve& ir, motion::FrameSolve*
 
 // The solve stage's outputs: performance.json and report.json (`report` plus the fields
 // every solver shares).
+// `calibration`: the landmark fitter's marker calibration when the solve used one (null
+// otherwise); the report then also gives the landmark metric with the calibrated markers.
 absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const StageContext& ctx,
                                        const MotionHead& head, const media::FrameManifest& manifest,
-                                       motion::Performance perf, json report) {
+                                       motion::Performance perf, json report,
+                                       const fit::MarkerCalibration* calibration = nullptr) {
   const double smoothing = ctx.request->motion_options().temporal_smoothing_frames();
   if (smoothing > 0) {
     RETURN_IF_ERROR(motion::SmoothPerformance(&perf, motion::TemporalFilterOptions::Uniform(smoothing)));
@@ -132,7 +135,7 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
                    motion::LandmarkReprojector::Create(head.mesh, head.rig));
   std::map<int, size_t> usable;
   for (size_t k = 0; k < frames.frames.size(); ++k) usable[frames.frames[k].frame] = k;
-  double all_sum = 0, held_sum = 0;
+  double all_sum = 0, held_sum = 0, calibrated_sum = 0;
   int all_n = 0, held_n = 0;
   for (size_t i = 0; i < perf.frames.size() && i < manifest.frames.size(); ++i) {
     auto it = usable.find(manifest.frames[i].index);
@@ -143,6 +146,12 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
     if (!r.ok()) continue;  // e.g. a marker behind the camera: not a comparable frame
     all_sum += r->rms_iod;
     ++all_n;
+    if (calibration != nullptr) {
+      ASSIGN_OR_RETURN(auto rc, reprojector.Evaluate(perf.frames[i], f.width, f.height,
+                                                     options.landmark_fit.rigid.fov_x_deg,
+                                                     f.landmarks, fit::AllLandmarks(), calibration));
+      calibrated_sum += rc.rms_iod;
+    }
     if (IsRegressHeldOut(static_cast<int>(it->second), options.regress_holdout_every)) {
       held_sum += r->rms_iod;
       ++held_n;
@@ -150,6 +159,11 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
   }
   report["landmark_rms_iod"] = all_n > 0 ? all_sum / all_n : 0.0;
   report["landmark_rms_iod_frames"] = all_n;
+  // With the markers the fitter used (a calibrated solve explains the detector better than
+  // the plain markers show).
+  if (calibration != nullptr) {
+    report["landmark_rms_iod_calibrated"] = all_n > 0 ? calibrated_sum / all_n : 0.0;
+  }
   report["held_out_landmark_rms_iod"] = held_n > 0 ? held_sum / held_n : 0.0;
   report["held_out_frames"] = held_n;
   ASSIGN_OR_RETURN(std::string perf_json, motion::WritePerformanceJson(perf));
@@ -408,7 +422,8 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
                      {"mean_seg_loss_before", seg_model ? ir_loss_before / found : 0.0},
                      {"mean_seg_loss_after", seg_model ? ir_loss_after / found : 0.0},
                      {"frames_refined_by_inverse_rendering", ir_improved},
-                     {"marker_calibration", calibration_report}});
+                     {"marker_calibration", calibration_report}},
+                    fit_options.calibration.IsZero() ? nullptr : &fit_options.calibration);
 }
 
 absl::StatusOr<StageResult> RunMotionExportStage(const MotionStageOptions& options,

@@ -142,6 +142,10 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_GE(calib["renders_with_face"].get<int>(), 10);
   EXPECT_LT(calib["rms_iod_after"].get<double>(), calib["rms_iod_before"].get<double>());
   EXPECT_EQ(report["frames_with_face"], 75);
+  // The solve explains the detector better with the markers it was fitted with.
+  ASSERT_TRUE(report.contains("landmark_rms_iod_calibrated")) << report.dump();
+  EXPECT_LT(report["landmark_rms_iod_calibrated"].get<double>(),
+            report["landmark_rms_iod"].get<double>());
 }
 
 TEST(PlatformTest, AnalyzeAndCurateProduceDatasets) {
