@@ -13,6 +13,7 @@ target_link_libraries(motion_eval PRIVATE avatar_motion avatar_motion_metrics av
                       absl::flags_parse)
 
 avatar_test(motion_regress_data_test SRCS regress_data_test.cc DEPS avatar_motion TIMEOUT 60)
+avatar_test(motion_head_calibration_test SRCS head_calibration_test.cc DEPS avatar_motion TIMEOUT 60)
 
 # The regressor solver's inference chain E, D_S, E, MLPs per frame (issue #7's >= 30 fps goal).
 avatar_benchmark(regress_chain_bench SRCS regress_chain_bench.cc DEPS avatar_motion)

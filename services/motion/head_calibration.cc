@@ -53,7 +53,8 @@ render::RenderOptions TexturedHeadRenderOptions() {
 
 absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
-    const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report) {
+    const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report,
+    const CancelToken* cancel) {
   RETURN_IF_ERROR(options.Validate());
   RETURN_IF_ERROR(texture.Validate());
   if (rig.num_vertices() != mesh.num_vertices()) {
@@ -82,6 +83,7 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
 
   std::vector<fit::MarkerCalibrationSample> calib;
   for (int i = 0; i < options.renders; ++i) {
+    if (cancel != nullptr) RETURN_IF_ERROR(cancel->Check());
     const motion::RigSample& s = samples[i];
     Eigen::VectorXf w = s.weights;
     if (unit(rng) < options.jaw_open_fraction) w(rig::kJawOpen) = static_cast<float>(unit(rng));
@@ -101,6 +103,14 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     calib.push_back(std::move(cs));
   }
   fit::MarkerCalibrationReport rep;
+  if (calib.size() < 10) {
+    rep.samples = options.renders;
+    rep.samples_used = static_cast<int>(calib.size());
+    if (report != nullptr) *report = rep;
+    return absl::FailedPreconditionError(absl::StrCat(
+        "dlib found the face in only ", calib.size(), " of ", options.renders,
+        " renders of the head (needs 10): its texture may not show a face"));
+  }
   auto c = fit::CalibrateMarkers(context, calib, options.fit, &rep);
   rep.samples = options.renders;  // renders, including those dlib found no face in
   if (report != nullptr) *report = rep;

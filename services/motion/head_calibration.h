@@ -16,6 +16,7 @@
 #include "common/render/render_mesh.h"
 #include "common/render/renderer.h"
 #include "common/rig/rig.h"
+#include "common/util/cancel.h"
 
 namespace avatar {
 
@@ -43,10 +44,12 @@ motion::FrameSolve FrameOfSample(const motion::RigSample& sample);
 render::RenderOptions TexturedHeadRenderOptions();
 
 // INVALID_ARGUMENT for bad options, a rig that does not match the mesh or an invalid
-// texture; FAILED_PRECONDITION when dlib finds the face in fewer than 10 renders.
+// texture; FAILED_PRECONDITION when dlib finds the face in fewer than 10 renders; CANCELLED
+// when `cancel` fires (checked every render, ~40 ms).
 absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
-    const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report = nullptr);
+    const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report = nullptr,
+    const CancelToken* cancel = nullptr);
 
 }  // namespace avatar
 

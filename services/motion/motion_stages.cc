@@ -136,7 +136,7 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
   std::map<int, size_t> usable;
   for (size_t k = 0; k < frames.frames.size(); ++k) usable[frames.frames[k].frame] = k;
   double all_sum = 0, held_sum = 0, calibrated_sum = 0;
-  int all_n = 0, held_n = 0;
+  int all_n = 0, held_n = 0, calibrated_n = 0;
   for (size_t i = 0; i < perf.frames.size() && i < manifest.frames.size(); ++i) {
     auto it = usable.find(manifest.frames[i].index);
     if (!perf.frames[i].face_found || it == usable.end()) continue;
@@ -147,10 +147,13 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
     all_sum += r->rms_iod;
     ++all_n;
     if (calibration != nullptr) {
-      ASSIGN_OR_RETURN(auto rc, reprojector.Evaluate(perf.frames[i], f.width, f.height,
-                                                     options.landmark_fit.rigid.fov_x_deg,
-                                                     f.landmarks, fit::AllLandmarks(), calibration));
-      calibrated_sum += rc.rms_iod;
+      auto rc = reprojector.Evaluate(perf.frames[i], f.width, f.height,
+                                     options.landmark_fit.rigid.fov_x_deg, f.landmarks,
+                                     fit::AllLandmarks(), calibration);
+      if (rc.ok()) {
+        calibrated_sum += rc->rms_iod;
+        ++calibrated_n;
+      }
     }
     if (IsRegressHeldOut(static_cast<int>(it->second), options.regress_holdout_every)) {
       held_sum += r->rms_iod;
@@ -162,7 +165,7 @@ absl::StatusOr<StageResult> WriteSolve(const MotionStageOptions& options, const 
   // With the markers the fitter used (a calibrated solve explains the detector better than
   // the plain markers show).
   if (calibration != nullptr) {
-    report["landmark_rms_iod_calibrated"] = all_n > 0 ? calibrated_sum / all_n : 0.0;
+    report["landmark_rms_iod_calibrated"] = calibrated_n > 0 ? calibrated_sum / calibrated_n : 0.0;
   }
   report["held_out_landmark_rms_iod"] = held_n > 0 ? held_sum / held_n : 0.0;
   report["held_out_frames"] = held_n;
@@ -297,14 +300,13 @@ absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& optio
 }
 
 absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,
-                                                               const v1::StageRequest& request,
+                                                               const StageContext& ctx,
                                                                const MotionHead& head,
                                                                json* report) {
   fit::ExpressionFitOptions fo = options.landmark_fit;
   HeadCalibrationOptions co = options.marker_calibration;
-  if (request.motion_options().marker_calibration_renders() != 0) {
-    co.renders = std::max(0, request.motion_options().marker_calibration_renders());
-  }
+  const int requested = ctx.request->motion_options().marker_calibration_renders();
+  if (requested != 0) co.renders = std::max(0, requested);
   if (!head.texture || co.renders == 0) {
     *report = {{"applied", false},
                {"reason", head.texture ? "turned off (renders = 0)"
@@ -312,7 +314,7 @@ absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStag
     return fo;
   }
   fit::MarkerCalibrationReport rep;
-  auto c = CalibrateHeadMarkers(head.mesh, head.rig, *head.texture, co, &rep);
+  auto c = CalibrateHeadMarkers(head.mesh, head.rig, *head.texture, co, &rep, ctx.cancel);
   if (!c.ok() && c.status().code() != absl::StatusCode::kFailedPrecondition) return c.status();
   *report = {{"applied", c.ok()},
              {"renders", rep.samples},
@@ -341,7 +343,7 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   json calibration_report;
   if (head.texture) ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
   ASSIGN_OR_RETURN(const fit::ExpressionFitOptions fit_options,
-                   LandmarkFitOptionsFor(options, *ctx.request, head, &calibration_report));
+                   LandmarkFitOptionsFor(options, ctx, head, &calibration_report));
   std::map<int, const json*> by_frame;
   for (const json& f : analysis.at("frames")) by_frame[f.value("frame", -1)] = &f;
 

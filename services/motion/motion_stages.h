@@ -74,9 +74,10 @@ bool SolverAvailable(const std::string& solver);
 // options.landmark_fit with the head's marker calibration (options.marker_calibration, its
 // render count overridden by the request's MotionOptions.marker_calibration_renders) when
 // the head has a texture; *report gets what was done. A calibration that cannot run (dlib
-// finds no face in the renders) falls back to the plain markers, noted in the report.
+// finds no face in the renders) falls back to the plain markers, noted in the report;
+// CANCELLED when the stage is cancelled.
 absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,
-                                                               const v1::StageRequest& request,
+                                                               const StageContext& ctx,
                                                                const MotionHead& head,
                                                                nlohmann::json* report);
 

@@ -110,7 +110,7 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
   nlohmann::json calibration_report;
   ASSIGN_OR_RETURN(const fit::ExpressionFitOptions fit_options,
-                   LandmarkFitOptionsFor(options, *ctx.request, head, &calibration_report));
+                   LandmarkFitOptionsFor(options, ctx, head, &calibration_report));
   std::vector<motion::RigSample> gap_solves;
   for (int g : gaps) {
     RETURN_IF_ERROR(CheckCancel(ctx));
