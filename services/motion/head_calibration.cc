@@ -41,6 +41,30 @@ motion::FrameSolve FrameOfSample(const motion::RigSample& s) {
   return f;
 }
 
+absl::StatusOr<std::vector<motion::FrameSolve>> RandomKnownFrames(int count, uint64_t seed,
+                                                                  double yaw_max_deg,
+                                                                  double jaw_open_fraction) {
+  if (!(jaw_open_fraction >= 0 && jaw_open_fraction <= 1)) {
+    return absl::InvalidArgumentError("jaw_open_fraction must be in [0, 1]");
+  }
+  motion::RandomRigSetOptions so;
+  so.count = count;
+  so.seed = seed;
+  so.yaw_max_deg = yaw_max_deg;
+  so.yaw_sigma_deg = yaw_max_deg / 2;
+  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
+  std::mt19937_64 rng(seed + 2000);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::vector<motion::FrameSolve> frames;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    motion::FrameSolve f = FrameOfSample(samples[i]);
+    if (unit(rng) < jaw_open_fraction) f.weights[rig::kJawOpen] = static_cast<float>(unit(rng));
+    f.time_s = i / 25.0;
+    frames.push_back(f);
+  }
+  return frames;
+}
+
 render::RenderOptions TexturedHeadRenderOptions() {
   render::RenderOptions ro;
   ro.background = Eigen::Vector3f(0.35f, 0.45f, 0.55f);
@@ -62,12 +86,11 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
                                                    " vertices) does not match the mesh (",
                                                    mesh.num_vertices(), ")"));
   }
-  motion::RandomRigSetOptions so;
-  so.count = std::max(options.renders, 1);
-  so.seed = options.seed;
-  so.yaw_max_deg = options.yaw_max_deg;
-  so.yaw_sigma_deg = options.yaw_max_deg / 2;
-  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
+  std::vector<motion::FrameSolve> frames;
+  if (options.renders > 0) {
+    ASSIGN_OR_RETURN(frames, RandomKnownFrames(options.renders, options.seed, options.yaw_max_deg,
+                                               options.jaw_open_fraction));
+  }
   ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
   ASSIGN_OR_RETURN(fit::RigidFitContext context, fit::RigidFitContext::Create(mesh));
@@ -77,17 +100,13 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
   render_mesh.triangles = mesh.triangles;
   const render::RenderOptions ro = TexturedHeadRenderOptions();
   render::Renderer renderer;
-  std::mt19937_64 rng(options.seed + 2000);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
   const double fov = fit::RigidFitOptions{}.fov_x_deg;
 
   std::vector<fit::MarkerCalibrationSample> calib;
-  for (int i = 0; i < options.renders; ++i) {
+  Eigen::VectorXf w(motion::kNumWeights);
+  for (const motion::FrameSolve& f : frames) {
     if (cancel != nullptr) RETURN_IF_ERROR(cancel->Check());
-    const motion::RigSample& s = samples[i];
-    Eigen::VectorXf w = s.weights;
-    if (unit(rng) < options.jaw_open_fraction) w(rig::kJawOpen) = static_cast<float>(unit(rng));
-    const motion::FrameSolve f = FrameOfSample(s);
+    for (int k = 0; k < motion::kNumWeights; ++k) w[k] = f.weights[k];
     fit::MarkerCalibrationSample cs;
     RETURN_IF_ERROR(rig::EvaluateRig(rig, w, &cs.positions));
     cs.camera = render::Camera::FromFov(options.width, options.height, fov, CameraFromPose(f));

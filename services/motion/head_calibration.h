@@ -7,6 +7,7 @@
 #define AVATAR_SERVICES_MOTION_HEAD_CALIBRATION_H_
 
 #include <cstdint>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "common/fit/marker_calibration.h"
@@ -38,6 +39,13 @@ struct HeadCalibrationOptions {
 // A random rig sample (the §7 sampler) as a frame: its pose and weights, the head 0.6 m in
 // front of the lens.
 motion::FrameSolve FrameOfSample(const motion::RigSample& sample);
+
+// `count` frames of the §7 sampler (motion::RandomRigSetOptions, |yaw| <= yaw_max_deg with
+// sigma half of it) at FrameOfSample's distance, jawOpen redrawn uniform in [0, 1] on
+// jaw_open_fraction of them; time_s = i / 25. Same seed, same frames.
+absl::StatusOr<std::vector<motion::FrameSolve>> RandomKnownFrames(int count, uint64_t seed,
+                                                                  double yaw_max_deg,
+                                                                  double jaw_open_fraction);
 
 // Lighting and outputs of the textured renders (colour only, flat-ish light on a blue-grey
 // background, like the GRID clips); motion_eval's synthetic clips use the same.

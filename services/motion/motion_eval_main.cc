@@ -135,15 +135,12 @@ struct TexturedHead {
         return absl::InvalidArgumentError("--avatar_glb: not one of our textured avatars: " + glb_path);
       }
       mesh.positions = glb.neutral;
-      tex = cv::imdecode(std::vector<uchar>(glb.texture_image.begin(), glb.texture_image.end()),
-                         cv::IMREAD_COLOR);
+      ASSIGN_OR_RETURN(texture, DecodeTexture(glb.texture_image));
     } else {
       tex = cv::imread(absl::GetFlag(FLAGS_texture), cv::IMREAD_COLOR);
+      if (tex.empty()) return absl::InvalidArgumentError("--texture: cannot read the image");
+      ASSIGN_OR_RETURN(texture, texture::TextureFromBgr8(tex));
     }
-    if (tex.empty()) {
-      return absl::InvalidArgumentError("cannot read the texture (--texture=PNG or --avatar_glb=GLB)");
-    }
-    ASSIGN_OR_RETURN(texture, texture::TextureFromBgr8(tex));
     ASSIGN_OR_RETURN(rig, rig::BuildArkitRig(mesh));
     render_mesh.uvs = mesh.uvs;
     render_mesh.triangles = mesh.triangles;
@@ -426,26 +423,8 @@ absl::Status StillClip() {
 // Random single frames: the §7 sampler's pose and weights (|yaw| <= --yaw_max_deg), jawOpen
 // redrawn uniform in [0, 1] on --jaw_open_fraction of them (the sampler opens it rarely).
 absl::StatusOr<std::vector<motion::FrameSolve>> RandomFrames(int count, uint64_t seed) {
-  motion::RandomRigSetOptions so;
-  so.count = count;
-  so.seed = seed;
-  so.yaw_max_deg = absl::GetFlag(FLAGS_yaw_max_deg);
-  so.yaw_sigma_deg = so.yaw_max_deg / 2;
-  const double jaw_fraction = absl::GetFlag(FLAGS_jaw_open_fraction);
-  if (!(jaw_fraction >= 0 && jaw_fraction <= 1)) {
-    return absl::InvalidArgumentError("--jaw_open_fraction must be in [0, 1]");
-  }
-  ASSIGN_OR_RETURN(std::vector<motion::RigSample> samples, motion::SampleRigParameters(so));
-  std::mt19937_64 rng(seed + 2000);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::vector<motion::FrameSolve> frames;
-  for (size_t i = 0; i < samples.size(); ++i) {
-    motion::FrameSolve f = FrameOfSample(samples[i]);
-    if (unit(rng) < jaw_fraction) f.weights[rig::kJawOpen] = static_cast<float>(unit(rng));
-    f.time_s = i / 25.0;
-    frames.push_back(f);
-  }
-  return frames;
+  return RandomKnownFrames(count, seed, absl::GetFlag(FLAGS_yaw_max_deg),
+                           absl::GetFlag(FLAGS_jaw_open_fraction));
 }
 
 // The service's calibration of `head` (HeadCalibrationOptions defaults, `renders` renders;

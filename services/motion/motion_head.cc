@@ -46,6 +46,13 @@ Eigen::Isometry3d CameraFromPose(const motion::FrameSolve& f) {
   return cam_from_parent * parent_from_head;
 }
 
+absl::StatusOr<render::Texture> DecodeTexture(const std::string& encoded) {
+  const cv::Mat bgr = cv::imdecode(std::vector<uchar>(encoded.begin(), encoded.end()),
+                                   cv::IMREAD_COLOR);
+  if (bgr.empty()) return absl::InvalidArgumentError("the texture image cannot be decoded");
+  return texture::TextureFromBgr8(bgr);
+}
+
 absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx) {
   MotionHead h;
   ASSIGN_OR_RETURN(h.mesh, head::LoadTemplateHead());
@@ -64,14 +71,7 @@ absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx) {
     }
     h.mesh.positions = parsed->neutral;
     h.is_avatar = true;
-    if (!parsed->texture_image.empty()) {
-      const std::vector<uchar> bytes(parsed->texture_image.begin(), parsed->texture_image.end());
-      const cv::Mat bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
-      if (bgr.empty()) {
-        return absl::FailedPreconditionError("the avatar's texture image cannot be decoded");
-      }
-      ASSIGN_OR_RETURN(h.texture, texture::TextureFromBgr8(bgr));
-    }
+    h.texture_image = std::move(parsed->texture_image);
   }
   ASSIGN_OR_RETURN(h.rig, rig::BuildArkitRig(h.mesh));
   if (!h.is_avatar) {

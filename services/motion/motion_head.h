@@ -3,7 +3,6 @@
 #ifndef AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
 #define AVATAR_SERVICES_MOTION_MOTION_HEAD_H_
 
-#include <optional>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -22,12 +21,15 @@ struct MotionHead {
   rig::Rig rig;
   std::string glb;  // the GLB to animate: the avatar's, or the exported template
   bool is_avatar = false;
-  // The avatar's base-colour texture, decoded from its GLB (none for the template).
-  std::optional<render::Texture> texture;
+  // The avatar's base-colour image as stored in its GLB (PNG bytes; empty for the
+  // template). DecodeTexture turns it into a render texture where one is needed.
+  std::string texture_image;
 };
 
-// FAILED_PRECONDITION when the avatar's GLB is not one of ours (no rig, other topology) or
-// its texture image cannot be decoded.
+// INVALID_ARGUMENT when the bytes are not an image OpenCV can decode.
+absl::StatusOr<render::Texture> DecodeTexture(const std::string& encoded);
+
+// FAILED_PRECONDITION when the avatar's GLB is not one of ours (no rig, other topology).
 absl::StatusOr<MotionHead> LoadMotionHead(const StageContext& ctx);
 
 // cam_from_head (a fit's camera) <-> the performance pose (motion/performance.h: parent =

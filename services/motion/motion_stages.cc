@@ -307,14 +307,20 @@ absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStag
   HeadCalibrationOptions co = options.marker_calibration;
   const int requested = ctx.request->motion_options().marker_calibration_renders();
   if (requested != 0) co.renders = std::max(0, requested);
-  if (!head.texture || co.renders == 0) {
+  const bool textured = !head.texture_image.empty();
+  if (!textured || co.renders == 0) {
     *report = {{"applied", false},
-               {"reason", head.texture ? "turned off (renders = 0)"
-                                       : "the template head has no texture to render"}};
+               {"reason", textured ? "turned off (renders = 0)"
+                                   : "the template head has no texture to render"}};
     return fo;
   }
+  auto texture = DecodeTexture(head.texture_image);
+  if (!texture.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the avatar's texture cannot be used: ", texture.status().message()));
+  }
   fit::MarkerCalibrationReport rep;
-  auto c = CalibrateHeadMarkers(head.mesh, head.rig, *head.texture, co, &rep, ctx.cancel);
+  auto c = CalibrateHeadMarkers(head.mesh, head.rig, *texture, co, &rep, ctx.cancel);
   if (!c.ok() && c.status().code() != absl::StatusCode::kFailedPrecondition) return c.status();
   *report = {{"applied", c.ok()},
              {"renders", rep.samples},
@@ -341,7 +347,9 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
   ASSIGN_OR_RETURN(fit::ExpressionFitter fitter, fit::ExpressionFitter::Create(head.mesh, head.rig));
   json calibration_report;
-  if (head.texture) ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
+  if (!head.texture_image.empty()) {
+    ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
+  }
   ASSIGN_OR_RETURN(const fit::ExpressionFitOptions fit_options,
                    LandmarkFitOptionsFor(options, ctx, head, &calibration_report));
   std::map<int, const json*> by_frame;
