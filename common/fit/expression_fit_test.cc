@@ -28,12 +28,10 @@ constexpr double kMaxNeutralWeightSum = 0.5;  // neutral face: the prior keeps w
 class ExpressionFitTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    absl::StatusOr<head::HeadMesh> m = head::LoadTemplateHead();
-    ASSERT_TRUE(m.ok()) << m.status();
-    mesh_ = new head::HeadMesh(*std::move(m));
-    absl::StatusOr<rig::Rig> r = rig::BuildArkitRig(*mesh_);
-    ASSERT_TRUE(r.ok()) << r.status();
-    rig_ = new rig::Rig(*std::move(r));
+    const auto& shared = fit::testing::SharedTemplateRig();
+    ASSERT_TRUE(shared.ok()) << shared.status();
+    mesh_ = &shared->mesh;
+    rig_ = &shared->rig;
   }
   static const head::HeadMesh& mesh() { return *mesh_; }
   static const rig::Rig& rig() { return *rig_; }
@@ -61,11 +59,11 @@ class ExpressionFitTest : public ::testing::Test {
     for (int l = 17; l < 68; ++l) s += (ma[l] - mb[l]).squaredNorm();
     return std::sqrt(s / 51);
   }
-  static head::HeadMesh* mesh_;
-  static rig::Rig* rig_;
+  static const head::HeadMesh* mesh_;
+  static const rig::Rig* rig_;
 };
-head::HeadMesh* ExpressionFitTest::mesh_ = nullptr;
-rig::Rig* ExpressionFitTest::rig_ = nullptr;
+const head::HeadMesh* ExpressionFitTest::mesh_ = nullptr;
+const rig::Rig* ExpressionFitTest::rig_ = nullptr;
 
 TEST_F(ExpressionFitTest, RecoversAnExpressionAndPose) {
   absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());

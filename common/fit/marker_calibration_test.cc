@@ -24,12 +24,10 @@ constexpr double kMaxCalibratedJawError = 0.08;
 class MarkerCalibrationTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    absl::StatusOr<head::HeadMesh> m = head::LoadTemplateHead();
-    ASSERT_TRUE(m.ok()) << m.status();
-    mesh_ = new head::HeadMesh(*std::move(m));
-    absl::StatusOr<rig::Rig> r = rig::BuildArkitRig(*mesh_);
-    ASSERT_TRUE(r.ok()) << r.status();
-    rig_ = new rig::Rig(*std::move(r));
+    const auto& shared = fit::testing::SharedTemplateRig();
+    ASSERT_TRUE(shared.ok()) << shared.status();
+    mesh_ = &shared->mesh;
+    rig_ = &shared->rig;
     absl::StatusOr<RigidFitContext> c = RigidFitContext::Create(*mesh_);
     ASSERT_TRUE(c.ok()) << c.status();
     context_ = new RigidFitContext(*std::move(c));
@@ -82,13 +80,13 @@ class MarkerCalibrationTest : public ::testing::Test {
     return out;
   }
 
-  static head::HeadMesh* mesh_;
-  static rig::Rig* rig_;
+  static const head::HeadMesh* mesh_;
+  static const rig::Rig* rig_;
   static RigidFitContext* context_;
 };
 
-head::HeadMesh* MarkerCalibrationTest::mesh_ = nullptr;
-rig::Rig* MarkerCalibrationTest::rig_ = nullptr;
+const head::HeadMesh* MarkerCalibrationTest::mesh_ = nullptr;
+const rig::Rig* MarkerCalibrationTest::rig_ = nullptr;
 RigidFitContext* MarkerCalibrationTest::context_ = nullptr;
 
 TEST_F(MarkerCalibrationTest, RecoversTheDetectorsOffsets) {

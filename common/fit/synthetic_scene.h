@@ -11,14 +11,36 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "absl/status/statusor.h"
 #include "common/fit/rigid_fit.h"
 #include "common/fit/shape_fit.h"
 #include "common/head/landmarks68.h"
+#include "common/head/template_head.h"
 #include "common/render/camera.h"
+#include "common/rig/rig.h"
 
 namespace avatar::fit::testing {
 
 constexpr double kDegToRad = M_PI / 180.0;
+
+// The template head and its ARKit rig, built on first use and kept for the test binary (the
+// fixture of the expression, calibration and reprojection tests); the error if either
+// cannot be built.
+struct TemplateRig {
+  head::HeadMesh mesh;
+  rig::Rig rig;
+};
+inline const absl::StatusOr<TemplateRig>& SharedTemplateRig() {
+  static const auto* shared = [] {
+    using Result = absl::StatusOr<TemplateRig>;
+    absl::StatusOr<head::HeadMesh> m = head::LoadTemplateHead();
+    if (!m.ok()) return new Result(m.status());
+    absl::StatusOr<rig::Rig> r = rig::BuildArkitRig(*m);
+    if (!r.ok()) return new Result(r.status());
+    return new Result(TemplateRig{*std::move(m), *std::move(r)});
+  }();
+  return *shared;
+}
 
 // The template 8 % wider, with the nose 6 mm longer (forward, 2 mm down) and the eyes set
 // 3 mm deeper, each by a Gaussian falloff: not in the span of the fit's RBF model.

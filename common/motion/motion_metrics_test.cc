@@ -6,6 +6,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "common/fit/synthetic_scene.h"
 #include "common/head/template_head.h"
 #include "common/render/camera.h"
 #include "common/rig/arkit.h"
@@ -141,12 +142,10 @@ TEST(CamFromHeadOfPoseTest, MatchesTheRigPoseSeenByAFrontalCamera) {
 class LandmarkReprojectionTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    absl::StatusOr<head::HeadMesh> m = head::LoadTemplateHead();
-    ASSERT_TRUE(m.ok()) << m.status();
-    mesh_ = new head::HeadMesh(*std::move(m));
-    absl::StatusOr<rig::Rig> r = rig::BuildArkitRig(*mesh_);
-    ASSERT_TRUE(r.ok()) << r.status();
-    rig_ = new rig::Rig(*std::move(r));
+    const auto& shared = fit::testing::SharedTemplateRig();
+    ASSERT_TRUE(shared.ok()) << shared.status();
+    mesh_ = &shared->mesh;
+    rig_ = &shared->rig;
   }
   static FrameSolve TruePose() {
     FrameSolve f;
@@ -183,11 +182,11 @@ class LandmarkReprojectionTest : public ::testing::Test {
     }
     return lm;
   }
-  static head::HeadMesh* mesh_;
-  static rig::Rig* rig_;
+  static const head::HeadMesh* mesh_;
+  static const rig::Rig* rig_;
 };
-head::HeadMesh* LandmarkReprojectionTest::mesh_ = nullptr;
-rig::Rig* LandmarkReprojectionTest::rig_ = nullptr;
+const head::HeadMesh* LandmarkReprojectionTest::mesh_ = nullptr;
+const rig::Rig* LandmarkReprojectionTest::rig_ = nullptr;
 
 TEST_F(LandmarkReprojectionTest, ExactLandmarksReprojectToZeroAndPerturbedPosesDoNot) {
   const FrameSolve truth = TruePose();
