@@ -13,6 +13,7 @@
 #include "clients/avatarctl/commands.h"
 #include "clients/avatarctl/local_commands.h"
 #include "clients/avatarctl/session.h"
+#include "common/util/allocator.h"
 #include "common/util/status_macros.h"
 
 namespace avatar {
@@ -327,5 +328,8 @@ int Main(const std::vector<std::string>& args) {
 }  // namespace avatar
 
 int main(int argc, char** argv) {
+  // The embedded server streams uploads and artifacts through this process: the same heap
+  // settings as avatard's defaults (common/util/allocator.h).
+  avatar::ConfigureAllocator(avatar::AllocatorOptions()).IgnoreError();
   return avatar::Main(std::vector<std::string>(argv + 1, argv + argc));
 }

@@ -10,6 +10,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/str_split.h"
 #include "common/rpc/grpc_status.h"
+#include "common/util/allocator.h"
 #include "services/avatard/server.h"
 
 ABSL_FLAG(std::string, mode, "all",
@@ -30,10 +31,24 @@ ABSL_FLAG(int64_t, max_upload_bytes, int64_t{2} << 30, "largest accepted upload"
 ABSL_FLAG(int, training_concurrency, 1, "training stages at once on this host");
 ABSL_FLAG(int, default_train_steps, 1000, "deepfake steps when a job does not set train_steps");
 ABSL_FLAG(double, stage_deadline_s, 3 * 3600, "deadline of one stage dispatch");
+ABSL_FLAG(int64_t, malloc_trim_threshold_mb, 64,
+          "free heap per malloc arena kept mapped instead of returned to the kernel (0: "
+          "glibc's defaults; see common/util/allocator.h)");
+ABSL_FLAG(int64_t, malloc_mmap_threshold_mb, 32,
+          "blocks at least this large get their own mmap (<= 32, <= the trim threshold)");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("avatard --data_dir=DIR [--mode=all] [--listen=HOST:PORT]");
   absl::ParseCommandLine(argc, argv);
+
+  avatar::AllocatorOptions allocator;
+  allocator.trim_threshold_bytes = absl::GetFlag(FLAGS_malloc_trim_threshold_mb) << 20;
+  allocator.mmap_threshold_bytes = absl::GetFlag(FLAGS_malloc_mmap_threshold_mb) << 20;
+  if (absl::Status st = avatar::ConfigureAllocator(allocator);
+      !st.ok() && st.code() != absl::StatusCode::kUnimplemented) {
+    std::cerr << avatar::StatusCodeName(st.code()) << ": --malloc_*: " << st.message() << "\n";
+    return 1;
+  }
 
   avatar::ServerOptions options;
   options.mode = absl::GetFlag(FLAGS_mode);

@@ -1,6 +1,9 @@
 // API benchmarks over loopback against an in-process all-in-one server:
-//  - upload throughput (MB/s) streaming a 256 MiB file in 1 MiB chunks, 1 client and 4
-//    concurrent clients (bytes committed; finishing adds a hash+copy pass, reported apart);
+//  - upload throughput (MB/s) streaming 256 MiB in 1 MiB chunks, 1 client and 4 concurrent
+//    clients (bytes committed to the object store, session left open);
+//  - end-to-end SDK upload of a real ~200 MB video file (AvatarClient::Upload: the client's
+//    sha256 pass over the file, the stream, and the server's finish: parts composed into the
+//    video object with its hash check, the container probed), i.e. what a user waits for;
 //  - GetJob latency p50/p99 with 1 and 100 concurrent closed-loop clients (each sends its
 //    next call as soon as the last returns: the server's saturation throughput, and a
 //    latency that is queueing by Little's law);
@@ -8,10 +11,13 @@
 //    random phase; latency counted from the scheduled send time, so a server falling behind
 //    shows up instead of slowing the pollers down: no coordinated omission), once with a
 //    thread per poller and once driven from one thread over the async API.
-// Usage: api_bench [--runs=N] [--poll_hz=10,20,50] [--poll_seconds=5]
+// Usage: api_bench [--runs=N] [--sections=upload,sdk,getjob] [--chunk_kib=1024]
+//                  [--malloc_trim_threshold_mb=64 (0: glibc defaults)]
+//                  [--poll_hz=10,20,50] [--poll_seconds=5]
 //        (prints a table; medians over runs)
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <cstdio>
 #include <random>
 #include <thread>
@@ -19,7 +25,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_split.h"
+#include "common/util/allocator.h"
 #include "grpcpp/grpcpp.h"
+#include "opencv2/core.hpp"
+#include "opencv2/videoio.hpp"
 #include "tests/integration/test_server.h"
 
 using namespace avatar;
@@ -169,13 +178,37 @@ std::pair<double, double> AsyncOpenLoopGetJob(const std::string& address,
   return {lat[lat.size() / 2], lat[lat.size() * 99 / 100]};
 }
 
+// A valid MJPEG AVI of `frames` 1280x720 noise frames (noise defeats compression: ~1.6 MB a
+// frame); returns its size in bytes.
+int64_t WriteNoiseVideo(const std::string& path, int frames) {
+  cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 25,
+                         cv::Size(1280, 720));
+  if (!writer.isOpened()) std::abort();
+  cv::Mat frame(720, 1280, CV_8UC3);
+  cv::RNG rng(7);
+  for (int i = 0; i < frames; ++i) {
+    rng.fill(frame, cv::RNG::UNIFORM, 0, 256);
+    writer.write(frame);
+  }
+  writer.release();
+  return static_cast<int64_t>(std::filesystem::file_size(path));
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int runs = 5;
   std::vector<double> poll_hz = {10, 20, 50};
   double poll_seconds = 5;
+  std::string sections = "upload,sdk,getjob";
+  int chunk_kib = 1024;
+  int64_t malloc_trim_mb = 64;  // avatard's default; 0 = glibc's defaults
   for (int i = 1; i < argc; ++i) {
+    if (absl::StartsWith(argv[i], "--sections=")) sections = argv[i] + 11;
+    if (absl::StartsWith(argv[i], "--chunk_kib=")) chunk_kib = std::atoi(argv[i] + 12);
+    if (absl::StartsWith(argv[i], "--malloc_trim_threshold_mb=")) {
+      malloc_trim_mb = std::atoll(argv[i] + 27);
+    }
     if (absl::StartsWith(argv[i], "--runs=")) runs = std::atoi(argv[i] + 7);
     if (absl::StartsWith(argv[i], "--poll_seconds=")) poll_seconds = std::atof(argv[i] + 15);
     if (absl::StartsWith(argv[i], "--poll_hz=")) {
@@ -185,15 +218,27 @@ int main(int argc, char** argv) {
       }
     }
   }
+  // The heap settings avatard applies in main() (--malloc_trim_threshold_mb).
+  AllocatorOptions allocator;
+  allocator.trim_threshold_bytes = malloc_trim_mb << 20;
+  allocator.mmap_threshold_bytes = std::min<int64_t>(allocator.mmap_threshold_bytes,
+                                                     allocator.trim_threshold_bytes);
+  if (malloc_trim_mb > 0 && !ConfigureAllocator(allocator).ok()) std::abort();
+  std::printf("allocator: %s\n", malloc_trim_mb > 0
+                                       ? absl::StrCat("trim threshold ", malloc_trim_mb, " MiB").c_str()
+                                       : "glibc defaults");
   ServerOptions o;
   o.max_upload_bytes = int64_t{8} << 30;
   TestServer server(o);
   const int64_t kSize = int64_t{256} << 20;
-  std::string chunk(1 << 20, '\0');
+  std::string chunk(static_cast<size_t>(chunk_kib) << 10, '\0');
   std::mt19937 rng(1);
   for (auto& c : chunk) c = static_cast<char>(rng());
 
+  const bool do_upload = absl::StrContains(sections, "upload");
+  const bool do_getjob = absl::StrContains(sections, "getjob");
   for (int clients : {1, 4}) {
+    if (!do_upload) break;
     std::vector<double> rates;
     for (int r = 0; r < runs; ++r) {
       std::vector<std::thread> ts;
@@ -208,13 +253,36 @@ int main(int argc, char** argv) {
       double s = std::chrono::duration<double>(Clock::now() - t0).count();
       rates.push_back(clients * kSize / 1e6 / s);
     }
-    std::printf("upload  clients=%-3d  median %.0f MB/s  (runs: %d x %d MiB each)\n", clients,
-                Median(rates), runs, static_cast<int>(kSize >> 20));
+    std::printf("upload  clients=%-3d  median %.0f MB/s  (runs: %d x %d MiB each, %d KiB chunks)\n",
+                clients, Median(rates), runs, static_cast<int>(kSize >> 20), chunk_kib);
+  }
+
+  if (absl::StrContains(sections, "sdk")) {
+    TempDir dir;
+    const std::string video = dir.path() + "/noise.avi";
+    const int64_t bytes = WriteNoiseVideo(video, 128);
+    auto client = server.NewClient();
+    std::vector<double> rates;
+    for (int r = 0; r < runs; ++r) {
+      auto t0 = Clock::now();
+      auto uploaded = client->Upload(video);
+      double s = std::chrono::duration<double>(Clock::now() - t0).count();
+      if (!uploaded.ok()) {
+        std::fprintf(stderr, "SDK upload failed: %s\n", uploaded.status().ToString().c_str());
+        std::abort();
+      }
+      rates.push_back(bytes / 1e6 / s);
+      client->DeleteVideo(uploaded->video_id()).IgnoreError();
+    }
+    std::printf("upload  SDK end to end (hash, stream, finish, probe)  median %.0f MB/s  "
+                "(runs: %d x %.0f MB video)\n",
+                Median(rates), runs, bytes / 1e6);
   }
 
   // GetJob with the coordinator's job cache on (default) and off (every call reads and
   // parses the SQLite record): the baseline in the same run.
   for (bool cache : {false, true}) {
+    if (!do_getjob) break;
     ServerOptions qo;
     qo.coordinator.cache_jobs = cache;
     TestServer qserver(qo);
