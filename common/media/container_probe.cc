@@ -1,5 +1,6 @@
 #include "common/media/container_probe.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <memory>
@@ -50,9 +51,9 @@ int RotationCwDeg(const AVStream* st) {
   return cw;
 }
 
-}  // namespace
+using FormatContextPtr = std::unique_ptr<AVFormatContext, FormatContextCloser>;
 
-absl::StatusOr<ContainerInfo> ProbeContainer(const std::string& local_path) {
+absl::StatusOr<FormatContextPtr> OpenContainer(const std::string& local_path) {
   AVFormatContext* raw = nullptr;
   int err = avformat_open_input(&raw, local_path.c_str(), nullptr, nullptr);
   if (err < 0) {
@@ -65,12 +66,26 @@ absl::StatusOr<ContainerInfo> ProbeContainer(const std::string& local_path) {
         "not a readable video container (", AvErrorString(err), "); upload an MP4, MOV, "
         "MKV, WebM, AVI or MPEG file"));
   }
-  std::unique_ptr<AVFormatContext, FormatContextCloser> ctx(raw);
+  FormatContextPtr ctx(raw);
   err = avformat_find_stream_info(ctx.get(), nullptr);
   if (err < 0) {
     return absl::InvalidArgumentError(absl::StrCat(
         "not a readable video container: stream info unreadable (", AvErrorString(err), ")"));
   }
+  return ctx;
+}
+
+bool IsVideo(const AVStream* st) {
+  return st->codecpar->codec_type == AVMEDIA_TYPE_VIDEO &&
+         !(st->disposition & AV_DISPOSITION_ATTACHED_PIC);
+}
+
+}  // namespace
+
+absl::StatusOr<ContainerInfo> ProbeContainer(const std::string& local_path) {
+  absl::StatusOr<FormatContextPtr> opened = OpenContainer(local_path);
+  if (!opened.ok()) return opened.status();
+  FormatContextPtr ctx = *std::move(opened);
   ContainerInfo info;
   info.format_name = ctx->iformat != nullptr ? ctx->iformat->name : "";
   const AVStream* video = nullptr;
@@ -78,7 +93,7 @@ absl::StatusOr<ContainerInfo> ProbeContainer(const std::string& local_path) {
     const AVStream* st = ctx->streams[i];
     const AVMediaType type = st->codecpar->codec_type;
     if (type == AVMEDIA_TYPE_AUDIO) ++info.audio_streams;
-    if (type == AVMEDIA_TYPE_VIDEO && !(st->disposition & AV_DISPOSITION_ATTACHED_PIC)) {
+    if (IsVideo(st)) {
       if (video == nullptr) video = st;
       ++info.video_streams;
     }
@@ -97,6 +112,54 @@ absl::StatusOr<ContainerInfo> ProbeContainer(const std::string& local_path) {
   }
   info.rotation_cw_deg = RotationCwDeg(video);
   return info;
+}
+
+absl::StatusOr<PacketScan> ScanVideoPackets(const std::string& local_path) {
+  absl::StatusOr<FormatContextPtr> opened = OpenContainer(local_path);
+  if (!opened.ok()) return opened.status();
+  FormatContextPtr ctx = *std::move(opened);
+  int video = -1;
+  for (unsigned i = 0; i < ctx->nb_streams; ++i) {
+    if (video < 0 && IsVideo(ctx->streams[i])) {
+      video = static_cast<int>(i);
+    } else {
+      ctx->streams[i]->discard = AVDISCARD_ALL;  // the demuxer skips their bytes
+    }
+  }
+  PacketScan scan;
+  if (video < 0) return scan;
+  const AVRational tb = ctx->streams[video]->time_base;
+  std::unique_ptr<AVPacket, void (*)(AVPacket*)> pkt(av_packet_alloc(),
+                                                     [](AVPacket* p) { av_packet_free(&p); });
+  if (pkt == nullptr) return absl::ResourceExhaustedError("av_packet_alloc failed");
+  int64_t first = AV_NOPTS_VALUE, end = AV_NOPTS_VALUE;
+  while (true) {
+    const int err = av_read_frame(ctx.get(), pkt.get());
+    if (err == AVERROR_EOF) break;
+    if (err < 0) {
+      scan.read_error = true;
+      break;
+    }
+    if (pkt->stream_index == video) {
+      if (pkt->flags & AV_PKT_FLAG_CORRUPT) {  // cut short by the end of the file
+        av_packet_unref(pkt.get());
+        scan.read_error = true;
+        break;
+      }
+      ++scan.packets;
+      const int64_t ts = pkt->pts != AV_NOPTS_VALUE ? pkt->pts : pkt->dts;
+      if (ts != AV_NOPTS_VALUE) {
+        if (first == AV_NOPTS_VALUE || ts < first) first = ts;
+        const int64_t e = ts + std::max<int64_t>(pkt->duration, 0);
+        if (end == AV_NOPTS_VALUE || e > end) end = e;
+      }
+    }
+    av_packet_unref(pkt.get());
+  }
+  if (first != AV_NOPTS_VALUE && end != AV_NOPTS_VALUE) {
+    scan.span_s = (end - first) * Rational(tb);
+  }
+  return scan;
 }
 
 }  // namespace avatar::media

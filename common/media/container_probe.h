@@ -30,6 +30,20 @@ struct ContainerInfo {
 // Does not decode any frame.
 absl::StatusOr<ContainerInfo> ProbeContainer(const std::string& local_path);
 
+// What a demux pass over the first video stream found: packets whose bytes are all in the
+// file (a packet cut short by the end of the file, or any packet after a read error, does not
+// count), and the presentation span they cover.
+struct PacketScan {
+  int64_t packets = 0;
+  double span_s = 0;  // (largest pts + its duration) - (smallest pts), in seconds
+  bool read_error = false;  // the pass stopped on an I/O or parse error, not at the end
+};
+
+// Reads every packet of the first video stream without decoding (other streams are skipped
+// by the demuxer): the cheap way to tell a complete upload from a cut-off one, ~1 GB/s instead
+// of a full decode. INVALID_ARGUMENT as ProbeContainer when the file does not open.
+absl::StatusOr<PacketScan> ScanVideoPackets(const std::string& local_path);
+
 }  // namespace avatar::media
 
 #endif  // AVATAR_COMMON_MEDIA_CONTAINER_PROBE_H_

@@ -31,7 +31,7 @@ struct SourceFacts {
   double fps = 0;               // nominal frame rate from the container
   int64_t frame_count = 0;      // frames the container claims (may be an estimate)
   double duration_s = 0;        // duration the container claims
-  int64_t decoded_frames = 0;   // frames that actually decoded (0 when not scanned)
+  int64_t decoded_frames = 0;   // frames read: decoded, or demuxed by ProbeVideo (0: not scanned)
   double decoded_duration_s = 0;  // last decoded timestamp + one frame period
 };
 

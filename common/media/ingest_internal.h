@@ -41,7 +41,9 @@ class FrameClock {
 absl::StatusOr<cv::Mat> Upright(const cv::Mat& decoded, const SourceFacts& facts);
 
 // The truncation rule documented at ProbeVideo; `facts` must have decoded_* filled in.
-absl::Status CheckNotTruncated(const SourceFacts& facts, const IngestOptions& options);
+// `verb` says how the frames were counted ("decoded" or "read"), for the message.
+absl::Status CheckNotTruncated(const SourceFacts& facts, const IngestOptions& options,
+                               const char* verb = "decoded");
 
 // "3.1 GB"-style sizes for messages (decimal units, as file managers show them).
 std::string HumanBytes(int64_t bytes);

@@ -127,11 +127,11 @@ absl::StatusOr<cv::Mat> Upright(const cv::Mat& decoded, const SourceFacts& facts
       facts.coded_width, facts.coded_height));
 }
 
-absl::Status CheckNotTruncated(const SourceFacts& f, const IngestOptions& o) {
+absl::Status CheckNotTruncated(const SourceFacts& f, const IngestOptions& o, const char* verb) {
   if (f.decoded_frames < o.min_decoded_frames) {
     return absl::InvalidArgumentError(absl::StrFormat(
-        "truncated or corrupt: only %d frame(s) decode (need at least %d); re-export or "
-        "re-upload the video", f.decoded_frames, o.min_decoded_frames));
+        "truncated or corrupt: only %d frame(s) %s (need at least %d); re-export or "
+        "re-upload the video", f.decoded_frames, verb, o.min_decoded_frames));
   }
   const bool frames_ok =
       f.frame_count <= 0 || f.decoded_frames >= o.min_decoded_fraction * f.frame_count;
@@ -139,8 +139,9 @@ absl::Status CheckNotTruncated(const SourceFacts& f, const IngestOptions& o) {
       f.duration_s <= 0 || f.decoded_duration_s >= o.min_decoded_fraction * f.duration_s;
   if (frames_ok || span_ok) return absl::OkStatus();
   return absl::InvalidArgumentError(absl::StrFormat(
-      "truncated: decoded %d of %d frames (%.2f s of %.2f s); the file is incomplete, "
-      "re-upload it", f.decoded_frames, f.frame_count, f.decoded_duration_s, f.duration_s));
+      "truncated: %s %d of %d frames (%.2f s of %.2f s); the file is incomplete, "
+      "re-upload it", verb, f.decoded_frames, f.frame_count, f.decoded_duration_s,
+      f.duration_s));
 }
 
 absl::StatusOr<VideoProbe> OpenAndCheck(const std::string& path, const IngestOptions& o,
@@ -260,8 +261,16 @@ absl::StatusOr<VideoProbe> ProbeVideo(const std::string& local_path,
                                       const IngestOptions& options) {
   cv::VideoCapture cap;
   ASSIGN_OR_RETURN(VideoProbe probe, internal::OpenAndCheck(local_path, options, &cap));
-  if (!options.probe_decodes_all_frames) return probe;
+  using ProbePass = IngestOptions::ProbePass;
+  if (options.probe_pass == ProbePass::kMetadata) return probe;
   SourceFacts& f = probe.facts;
+  if (options.probe_pass == ProbePass::kPackets) {
+    ASSIGN_OR_RETURN(PacketScan scan, ScanVideoPackets(local_path));
+    f.decoded_frames = scan.packets;
+    f.decoded_duration_s = scan.span_s;
+    RETURN_IF_ERROR(internal::CheckNotTruncated(f, options, "read"));
+    return probe;
+  }
   internal::FrameClock clock(f.fps);
   double last_t = 0;
   try {

@@ -40,13 +40,20 @@ struct IngestOptions {
   int png_compression = 3;  // 0..9 (zlib level; 3 is a good speed/size trade-off)
   // Downscale stored frames so the long side is at most this many px; 0 = keep size.
   int max_output_long_side = 0;
-  // Truncation rule (see ProbeVideo): decoding must reach this fraction of the claimed
-  // duration *or* of the claimed frame count, and at least min_decoded_frames must decode.
+  // Truncation rule (see ProbeVideo): the frames read (packets or decoded frames) must reach
+  // this fraction of the claimed duration *or* of the claimed frame count, and at least
+  // min_decoded_frames must be read.
   double min_decoded_fraction = 0.9;
   int min_decoded_frames = 2;
-  // ProbeVideo decodes every frame to detect truncation (costs a full decode pass).
+  // How ProbeVideo checks that the file is complete (the truncation rule below):
+  //  kMetadata: container headers only (a cut-off file with its index in front passes);
+  //  kPackets (default): read every video packet without decoding it (~1 GB/s: an upload's
+  //    finish stays I/O-bound);
+  //  kDecode: decode every frame (also catches a corrupt bitstream; a full decode pass costs
+  //    ~20-50 MB/s of H.264 on one core).
   // ExtractFrames never needs this: it checks truncation on its own decode pass.
-  bool probe_decodes_all_frames = true;
+  enum class ProbePass { kMetadata, kPackets, kDecode };
+  ProbePass probe_pass = ProbePass::kPackets;
   // SHA-256 of a local source is computed only up to this size (the read costs ~1 s/GB);
   // ExtractFramesFromObject always records the store's own checksum.
   int64_t max_bytes_to_hash = int64_t{256} << 20;
@@ -56,16 +63,17 @@ struct IngestOptions {
 
 // Facts about a video, after validation. Sizes are as displayed (after rotation).
 struct VideoProbe {
-  SourceFacts facts;       // decoded_frames / decoded_duration_s set when a decode ran
+  SourceFacts facts;       // decoded_frames / decoded_duration_s set when a pass ran
   int audio_streams = 0;
 };
 
 // Opens `local_path` with OpenCV's FFmpeg backend and checks it against `options`.
 // Every rejection is INVALID_ARGUMENT with a reason a user can act on (NOT_FOUND if the path
-// does not exist). Truncation rule, when options.probe_decodes_all_frames: decode every
-// frame; the file is truncated if fewer than min_decoded_frames decode, or if the decoded
-// span (last timestamp + 1/fps) is below min_decoded_fraction of the claimed duration AND
-// fewer than min_decoded_fraction of the claimed frames decoded. Requiring both to fall short
+// does not exist). Truncation rule, unless options.probe_pass is kMetadata: read every frame
+// (as packets, or decoded with kDecode); the file is truncated if fewer than
+// min_decoded_frames are read, or if the span read (last timestamp + one frame) is below
+// min_decoded_fraction of the claimed duration AND fewer than min_decoded_fraction of the
+// claimed frames were read. Requiring both to fall short
 // tolerates one wrong metadata field (e.g. frame counts that MPEG-PS only estimates).
 absl::StatusOr<VideoProbe> ProbeVideo(const std::string& local_path,
                                       const IngestOptions& options);

@@ -16,6 +16,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "absl/strings/str_format.h"
+#include "common/media/container_probe.h"
 #include "common/media/frame_manifest.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/objstore/memory_object_store.h"
@@ -150,7 +151,8 @@ std::vector<BadCase> BadCases() {
       {"media/audio_only.m4a", C::kInvalidArgument, "no video stream"},
       {"media/tiny_32x24.mp4", C::kInvalidArgument, "resolution 32x24 below minimum 64 px"},
       {"media/short_0p2s.mp4", C::kInvalidArgument, "duration 0.20 s is below the 0.5 s minimum"},
-      {"media/truncated.mp4", C::kInvalidArgument, "truncated: decoded 12 of 75 frames"},
+      // "read 14" by ProbeVideo's packet pass, "decoded 12" by ExtractFrames (decoder delay).
+      {"media/truncated.mp4", C::kInvalidArgument, "of 75 frames"},
       {"media/truncated_nomoov.mp4", C::kInvalidArgument,
        "MP4/MOV file without its index (moov box)"},
       {"media/portrait_rot90_ref0.jpg", C::kInvalidArgument, "the file is a still image (image2), not a video"},
@@ -168,14 +170,47 @@ TEST(ProbeVideoTest, BadFilesRejectedWithReason) {
   }
 }
 
-TEST(ProbeVideoTest, MetadataOnlyProbeSkipsTheDecodePass) {
+TEST(ProbeVideoTest, MetadataOnlyProbeSkipsTheFramePass) {
   IngestOptions o;
-  o.probe_decodes_all_frames = false;
-  // Truncation needs decoding, so the metadata-only probe accepts the truncated file.
+  o.probe_pass = IngestOptions::ProbePass::kMetadata;
+  // Truncation needs a pass over the frames, so the metadata-only probe accepts the file.
   absl::StatusOr<VideoProbe> p = ProbeVideo(Data("media/truncated.mp4"), o);
   ASSERT_TRUE(p.ok()) << p.status();
   EXPECT_EQ(p->facts.frame_count, kGridFrames);
   EXPECT_EQ(p->facts.decoded_frames, 0);
+}
+
+// The packet pass (default) and the decode pass count the same frames over the same span on
+// complete files of every container the fixtures hold, and both reject the cut-off one.
+TEST(ProbeVideoTest, PacketPassAgreesWithDecodePass) {
+  IngestOptions decode;
+  decode.probe_pass = IngestOptions::ProbePass::kDecode;
+  for (const char* file : {"grid/bbaf2n.mpg", "media/grid_h264.mp4", "media/portrait_rot90.mp4",
+                           "media/portrait_rot270.mp4"}) {
+    SCOPED_TRACE(file);
+    absl::StatusOr<VideoProbe> by_packets = ProbeVideo(Data(file), IngestOptions());
+    absl::StatusOr<VideoProbe> by_decode = ProbeVideo(Data(file), decode);
+    ASSERT_TRUE(by_packets.ok()) << by_packets.status();
+    ASSERT_TRUE(by_decode.ok()) << by_decode.status();
+    EXPECT_GT(by_packets->facts.decoded_frames, 0);
+    EXPECT_EQ(by_packets->facts.decoded_frames, by_decode->facts.decoded_frames);
+    EXPECT_NEAR(by_packets->facts.decoded_duration_s, by_decode->facts.decoded_duration_s,
+                1.5 / by_decode->facts.fps);
+  }
+  absl::StatusOr<VideoProbe> cut = ProbeVideo(Data("media/truncated.mp4"), IngestOptions());
+  ASSERT_FALSE(cut.ok());
+  EXPECT_THAT(cut.status().message(), HasSubstr("truncated: read 14 of 75 frames"));
+  cut = ProbeVideo(Data("media/truncated.mp4"), decode);
+  ASSERT_FALSE(cut.ok());
+  EXPECT_THAT(cut.status().message(), HasSubstr("truncated: decoded 12 of 75 frames"));
+  absl::StatusOr<PacketScan> scan = ScanVideoPackets(Data("media/truncated.mp4"));
+  ASSERT_TRUE(scan.ok()) << scan.status();
+  EXPECT_TRUE(scan->read_error);  // the last sample runs past the end of the file
+  scan = ScanVideoPackets(Data("media/audio_only.m4a"));
+  ASSERT_TRUE(scan.ok()) << scan.status();
+  EXPECT_EQ(scan->packets, 0);
+  EXPECT_EQ(ScanVideoPackets(Data("media/random.bin")).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(ProbeVideoTest, LimitsFromOptions) {

@@ -210,21 +210,26 @@ absl::StatusOr<v1::Video> UploadManager::Finalize(const std::string& tenant, Rec
   {
     std::ofstream out(local, std::ios::binary | std::ios::trunc);
     if (!out) return absl::InternalError(absl::StrCat("cannot write scratch file ", local));
+    // One part (an upload that never broke) is the whole file: the store hashed it when the
+    // part was committed, so its digest needs no second pass.
+    const bool single_part = data.part_keys_size() == 1;
     Sha256 hash;
     std::string buf;
+    std::string actual;
     for (const std::string& part : data.part_keys()) {
       ASSIGN_OR_RETURN(auto reader, objects_->NewReader(part));
+      if (single_part) actual = reader->info().sha256;
       while (true) {
         RETURN_IF_ERROR(reader->Read(4 << 20, &buf));
         if (buf.empty()) break;
-        hash.Update(buf);
+        if (!single_part) hash.Update(buf);
         RETURN_IF_ERROR((*writer)->Append(buf));
         out.write(buf.data(), buf.size());
       }
     }
     out.close();
     if (!out) return absl::InternalError(absl::StrCat("cannot write scratch file ", local));
-    const std::string actual = hash.HexDigest();
+    if (!single_part) actual = hash.HexDigest();
     if (actual != sha256) {
       return Abort(tenant, up.upload_id(),
                    absl::InvalidArgumentError(absl::StrCat(
