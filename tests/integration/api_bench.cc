@@ -20,6 +20,7 @@
 #include <filesystem>
 #include <cstdio>
 #include <random>
+#include <sys/prctl.h>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -111,12 +112,19 @@ std::pair<double, double> OpenLoopGetJob(const std::string& address, const std::
 // completion queue, each call sent at its scheduled time and timed to its completion. The
 // load generator is two threads instead of 100, so fewer of its own wake-ups compete with
 // the server for the VM's 2 vCPUs.
-std::pair<double, double> AsyncOpenLoopGetJob(const std::string& address,
+struct OpenLoopResult {
+  double p50 = 0, p99 = 0;            // from each call's scheduled send time
+  double sent_p50 = 0, sent_p99 = 0;  // from the moment it was actually sent
+  double late_p99 = 0;                // how far the sender fell behind its schedule
+};
+
+OpenLoopResult AsyncOpenLoopGetJob(const std::string& address,
                                               const std::string& job_id, double hz,
                                               double seconds, unsigned seed) {
   constexpr int kPollers = 100;
   struct Call {
     Clock::time_point due;
+    Clock::time_point sent;
     grpc::ClientContext ctx;
     v1::Job out;
     grpc::Status status;
@@ -148,8 +156,9 @@ std::pair<double, double> AsyncOpenLoopGetJob(const std::string& address,
   // One thread sends each call at its due time (sleep_until is precise to tens of µs;
   // a completion-queue deadline is rounded to whole milliseconds); one thread reaps.
   grpc::CompletionQueue cq;
-  std::vector<double> lat;
+  std::vector<double> lat, lat_sent;
   lat.reserve(schedule.size());
+  lat_sent.reserve(schedule.size());
   std::thread reaper([&] {
     const size_t warmup = kPollers * 2;  // first two rounds: connection set-up
     void* tag;
@@ -160,22 +169,39 @@ std::pair<double, double> AsyncOpenLoopGetJob(const std::string& address,
       if (!ok || !call->status.ok()) std::abort();
       if (done >= warmup) {
         lat.push_back(std::chrono::duration<double, std::micro>(end - call->due).count());
+        lat_sent.push_back(std::chrono::duration<double, std::micro>(end - call->sent).count());
       }
     }
   });
   v1::GetJobRequest req;
   req.set_job_id(job_id);
+  // Linux lets a sleeping thread wake up to 50 µs late by default (timer slack); the sender
+  // asks for 1 µs so the schedule, not the timer, decides when a call goes out.
+  prctl(PR_SET_TIMERSLACK, 1000UL, 0, 0, 0);
+  std::vector<double> late;  // how far behind its schedule the sender sent each call
+  late.reserve(schedule.size());
   for (const auto& [due, poller] : schedule) {
     std::this_thread::sleep_until(due);
     auto* call = new Call;
     call->due = due;
+    call->sent = Clock::now();
+    late.push_back(std::chrono::duration<double, std::micro>(call->sent - due).count());
     call->reader = stubs[poller]->AsyncGetJob(&call->ctx, req, &cq);
     call->reader->Finish(&call->out, &call->status, call);
   }
   reaper.join();
   cq.Shutdown();
-  std::sort(lat.begin(), lat.end());
-  return {lat[lat.size() / 2], lat[lat.size() * 99 / 100]};
+  auto quantile = [](std::vector<double>& v, int percent) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() * percent / 100];
+  };
+  OpenLoopResult r;
+  r.p50 = quantile(lat, 50);
+  r.p99 = quantile(lat, 99);
+  r.sent_p50 = quantile(lat_sent, 50);
+  r.sent_p99 = quantile(lat_sent, 99);
+  r.late_p99 = quantile(late, 99);
+  return r;
 }
 
 // A valid MJPEG AVI of `frames` 1280x720 noise frames (noise defeats compression: ~1.6 MB a
@@ -339,16 +365,22 @@ int main(int argc, char** argv) {
       }
       std::printf("GetJob  100 pollers x %.0f Hz (%.0f calls/s offered)  median p50 %.0f us  p99 %.0f us\n",
                   hz, 100 * hz, Median(p50s), Median(p99s));
+      std::vector<double> sent_p50s, sent_p99s, late_p99s;
       p50s.clear();
       p99s.clear();
       for (int r = 0; r < runs; ++r) {
-        auto [p50, p99] =
+        OpenLoopResult res =
             AsyncOpenLoopGetJob(qserver.address(), job->job_id(), hz, poll_seconds, r + 1);
-        p50s.push_back(p50);
-        p99s.push_back(p99);
+        p50s.push_back(res.p50);
+        p99s.push_back(res.p99);
+        sent_p50s.push_back(res.sent_p50);
+        sent_p99s.push_back(res.sent_p99);
+        late_p99s.push_back(res.late_p99);
       }
-      std::printf("GetJob  100 pollers x %.0f Hz, async load (2 threads)  median p50 %.0f us  p99 %.0f us\n",
-                  hz, Median(p50s), Median(p99s));
+      std::printf("GetJob  100 pollers x %.0f Hz, async load (2 threads)  median p50 %.0f us  p99 %.0f us"
+                  "  | from actual send p50 %.0f us  p99 %.0f us | sender behind schedule p99 %.0f us\n",
+                  hz, Median(p50s), Median(p99s), Median(sent_p50s), Median(sent_p99s),
+                  Median(late_p99s));
     }
   }
   return 0;
