@@ -6,7 +6,8 @@
 //
 //   motion_rerun --data_dir=D --job=job_… [--tag=t] [--stage3_steps=N]
 //                [--stage1_steps=N] [--stage2_steps=N] [--real_landmark_weight=W]
-//                [--landmark_delta=D] --out=performance.json
+//                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
+//                --out=performance.json
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -32,6 +33,11 @@ ABSL_FLAG(int, stage2_steps, -1, "override the regressor's stage-2 steps");
 ABSL_FLAG(int, stage3_steps, -1, "override the regressor's stage-3 steps (0 = no real fine-tune)");
 ABSL_FLAG(double, real_landmark_weight, -1, "override the stage-3 real hinge weight");
 ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised crop units)");
+ABSL_FLAG(std::string, avatar_key, "",
+          "store key of the avatar GLB the job tracked with (e.g. tenants/default/jobs/"
+          "job_…/export/avatar.glb); empty: the template head");
+ABSL_FLAG(int, marker_calibration_renders, 0,
+          "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
 namespace avatar {
 namespace {
@@ -63,7 +69,13 @@ absl::Status Run() {
   v1::StageRequest request;
   request.set_kind(v1::TRACK_MOTION);
   request.mutable_motion_options()->set_solver("regressor");
+  request.mutable_motion_options()->set_marker_calibration_renders(
+      absl::GetFlag(FLAGS_marker_calibration_renders));
   auto& in = *request.mutable_inputs();
+  if (const std::string avatar = absl::GetFlag(FLAGS_avatar_key); !avatar.empty()) {
+    RETURN_IF_ERROR(store->Stat(avatar).status());
+    in["avatar"] = avatar;
+  }
   ASSIGN_OR_RETURN(ListResult manifests, store->List(jp + "ingest/"));
   for (const ObjectInfo& o : manifests.objects) {
     if (!absl::EndsWith(o.key, "/manifest.json")) continue;
@@ -84,6 +96,9 @@ absl::Status Run() {
   request.set_output_prefix(out + "regress/");
   ASSIGN_OR_RETURN(StageResult regress, RunRegressStage(options, ctx));
   in["regress.model"] = regress.outputs.at("model");
+  if (auto it = regress.outputs.find("marker_calibration"); it != regress.outputs.end()) {
+    in["regress.marker_calibration"] = it->second;
+  }
   request.set_output_prefix(out + "solve/");
   ASSIGN_OR_RETURN(StageResult solve, RunSolveStage(options, ctx));
   std::fprintf(stderr, "\n");

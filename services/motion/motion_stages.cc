@@ -197,8 +197,16 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(std::string regressor_bytes, ctx.store->Get(regressor_key));
   ASSIGN_OR_RETURN(auto regressor, regress::Regressor::FromBytes(regressor_bytes, options.regressor.num_threads));
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  // The regressor's landmarks are in the definition its labels used (the regress stage's
+  // marker calibration, when it ran one): place the head against the same markers.
+  fit::MarkerCalibration calibration;
+  if (auto key = ctx.Input("regress.marker_calibration"); key.ok()) {
+    ASSIGN_OR_RETURN(std::string text, ctx.store->Get(*key));
+    ASSIGN_OR_RETURN(calibration, fit::MarkerCalibration::FromText(text));
+  }
   ASSIGN_OR_RETURN(PredictionToFrame placer,
-                   PredictionToFrame::Create(head.mesh, head.rig, options.landmark_fit.rigid.fov_x_deg));
+                   PredictionToFrame::Create(head.mesh, head.rig, options.landmark_fit.rigid.fov_x_deg,
+                                             calibration));
 
   // Crops first (decoding PNGs is not part of the regressor's chain), then the timed chain.
   ASSIGN_OR_RETURN(std::vector<cv::Mat> crops, ReadFrameCrops(ctx.store, frames, ctx.cancel));
@@ -255,7 +263,8 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"regressor_chain_ms_per_frame", per_frame_ms},
                      {"regressor_chain_frames_per_s", per_frame_ms > 0 ? 1e3 / per_frame_ms : 0.0},
                      {"chain_batch", kBatch},
-                     {"model_resolution", res}});
+                     {"model_resolution", res},
+                     {"marker_calibration", {{"applied", !calibration.IsZero()}}}});
 }
 
 }  // namespace
@@ -299,11 +308,10 @@ absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& optio
   return result;
 }
 
-absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,
-                                                               const StageContext& ctx,
-                                                               const MotionHead& head,
-                                                               json* report) {
-  fit::ExpressionFitOptions fo = options.landmark_fit;
+absl::StatusOr<fit::MarkerCalibration> MarkerCalibrationFor(const MotionStageOptions& options,
+                                                            const StageContext& ctx,
+                                                            const MotionHead& head,
+                                                            json* report) {
   HeadCalibrationOptions co = options.marker_calibration;
   const int requested = ctx.request->motion_options().marker_calibration_renders();
   if (requested != 0) co.renders = std::max(0, requested);
@@ -312,7 +320,7 @@ absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStag
     *report = {{"applied", false},
                {"reason", textured ? "turned off (renders = 0)"
                                    : "the template head has no texture to render"}};
-    return fo;
+    return fit::MarkerCalibration();
   }
   auto texture = DecodeTexture(head.texture_image);
   if (!texture.ok()) {
@@ -327,11 +335,19 @@ absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStag
              {"renders_with_face", rep.samples_used}};
   if (!c.ok()) {
     (*report)["reason"] = std::string(c.status().message());
-    return fo;
+    return fit::MarkerCalibration();
   }
   (*report)["rms_iod_before"] = rep.rms_iod_before;
   (*report)["rms_iod_after"] = rep.rms_iod_after;
-  fo.calibration = *std::move(c);
+  return *std::move(c);
+}
+
+absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,
+                                                               const StageContext& ctx,
+                                                               const MotionHead& head,
+                                                               json* report) {
+  fit::ExpressionFitOptions fo = options.landmark_fit;
+  ASSIGN_OR_RETURN(fo.calibration, MarkerCalibrationFor(options, ctx, head, report));
   return fo;
 }
 

@@ -81,6 +81,13 @@ absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStag
                                                                const MotionHead& head,
                                                                nlohmann::json* report);
 
+// The calibration alone (all zero where none applies), as LandmarkFitOptionsFor makes it:
+// the regress stage labels its synthetic landmarks with it.
+absl::StatusOr<fit::MarkerCalibration> MarkerCalibrationFor(const MotionStageOptions& options,
+                                                            const StageContext& ctx,
+                                                            const MotionHead& head,
+                                                            nlohmann::json* report);
+
 void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* registry);
 
 absl::StatusOr<StageResult> RunSynthDatasetStage(const MotionStageOptions& options,

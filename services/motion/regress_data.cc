@@ -7,6 +7,7 @@
 #include "common/face/head_face_template.h"
 #include "common/face/pose_fit.h"
 #include "common/render/camera.h"
+#include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
 #include "services/stage/stage_io.h"
@@ -47,7 +48,8 @@ absl::StatusOr<AlignedSynthetic> AlignSynthetic(const cv::Mat& image_bgr,
                                                 const std::vector<render::ProjectedLandmark>& landmarks,
                                                 const Eigen::Matrix3d& cam_from_head,
                                                 const Eigen::VectorXf& weights,
-                                                const face::FaceTemplate& tmpl, int crop_px) {
+                                                const face::FaceTemplate& tmpl, int crop_px,
+                                                const face::Landmarks2d* label_px) {
   if (landmarks.size() != face::kNumLandmarks) {
     return absl::DataLossError(absl::StrCat("synthetic sample has ", landmarks.size(),
                                             " landmarks, not 68"));
@@ -62,20 +64,45 @@ absl::StatusOr<AlignedSynthetic> AlignSynthetic(const cv::Mat& image_bgr,
   CropPose(cam_from_head, crop.image_from_crop, &out.label.pitch_deg, &out.label.yaw_deg,
            &out.label.roll_deg);
   out.label.weights = weights;
-  out.label.landmarks = CropLandmarks(lm, crop.image_from_crop, crop_px);
+  out.label.landmarks =
+      CropLandmarks(label_px != nullptr ? *label_px : lm, crop.image_from_crop, crop_px);
   return out;
 }
 
-absl::StatusOr<std::vector<AlignedSynthetic>> AlignSegSet(ObjectStore* store,
-                                                          const motion::SegSetDataset& dataset,
-                                                          int crop_px, const CancelToken* cancel) {
+face::Landmarks2d CalibratedLandmarks(const motion::SegSampleInfo& sample,
+                                      const fit::MarkerCalibration& calibration) {
+  face::Landmarks2d out;
+  const bool have_head = sample.landmarks_head.size() == face::kNumLandmarks;
+  if (calibration.IsZero() || !have_head) {
+    for (int k = 0; k < face::kNumLandmarks && k < static_cast<int>(sample.landmarks.size()); ++k) {
+      out[k] = sample.landmarks[k].pixel.cast<double>();
+    }
+    return out;
+  }
+  const Eigen::VectorXf& w = sample.params.weights;
+  const double jaw_open = w.size() > rig::kJawOpen ? w(rig::kJawOpen) : 0.0;
+  const fit::MarkerOffsets68 offsets = calibration.OffsetsAt(jaw_open);
+  for (int k = 0; k < face::kNumLandmarks; ++k) {
+    const Eigen::Vector3d x =
+        sample.camera.cam_from_world * (sample.landmarks_head[k].cast<double>() + offsets[k]);
+    out[k] = x.z() > 0 ? sample.camera.ProjectCam(x) : sample.landmarks[k].pixel.cast<double>();
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<AlignedSynthetic>> AlignSegSet(
+    ObjectStore* store, const motion::SegSetDataset& dataset, int crop_px,
+    const CancelToken* cancel, const fit::MarkerCalibration* label_calibration) {
+  const bool calibrate = label_calibration != nullptr && !label_calibration->IsZero();
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
   std::vector<AlignedSynthetic> out;
   for (const motion::SegSampleInfo& s : dataset.samples) {
     if (cancel != nullptr) RETURN_IF_ERROR(cancel->Check());
     ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, s.segmentation_key));
+    face::Landmarks2d label;
+    if (calibrate) label = CalibratedLandmarks(s, *label_calibration);
     auto a = AlignSynthetic(img, s.landmarks, s.camera.cam_from_world.linear(), s.params.weights,
-                            tmpl, crop_px);
+                            tmpl, crop_px, calibrate ? &label : nullptr);
     if (!a.ok()) return Annotate(a.status(), absl::StrCat("synthetic sample ", s.params.index));
     out.push_back(*std::move(a));
   }
@@ -86,14 +113,15 @@ PredictionToFrame::PredictionToFrame(const head::HeadMesh& mesh, const rig::Rig&
                                      double fov_x_deg)
     : mesh_(&mesh), rig_(&rig), fov_x_deg_(fov_x_deg) {}
 
-absl::StatusOr<PredictionToFrame> PredictionToFrame::Create(const head::HeadMesh& mesh,
-                                                            const rig::Rig& rig,
-                                                            double fov_x_deg) {
+absl::StatusOr<PredictionToFrame> PredictionToFrame::Create(
+    const head::HeadMesh& mesh, const rig::Rig& rig, double fov_x_deg,
+    const fit::MarkerCalibration& calibration) {
   if (!(fov_x_deg > 1 && fov_x_deg < 179)) {
     return absl::InvalidArgumentError(absl::StrCat("fov_x_deg ", fov_x_deg, " not in (1, 179)"));
   }
   PredictionToFrame p(mesh, rig, fov_x_deg);
   ASSIGN_OR_RETURN(p.context_, fit::RigidFitContext::Create(mesh));
+  p.calibration_ = calibration;
   return p;
 }
 
@@ -139,6 +167,7 @@ absl::Status PredictionToFrame::Convert(const regress::Prediction& prediction,
 
   Eigen::Matrix3Xf posed;
   RETURN_IF_ERROR(rig::EvaluateRig(*rig_, prediction.weights, &posed));
+  const fit::MarkerOffsets68 offsets = calibration_.OffsetsAt(prediction.weights(rig::kJawOpen));
   // The predicted landmarks in frame pixels (only the expression-stable rigid set).
   std::vector<Eigen::Vector2d> pixels;
   const std::vector<int> rigid = fit::RigidLandmarks();
@@ -163,7 +192,7 @@ absl::Status PredictionToFrame::Convert(const regress::Prediction& prediction,
       for (int j = 0; j < 3; ++j) {
         x += markers[k].weight[j] * posed.col(markers[k].vertex[j]).cast<double>();
       }
-      points.push_back(x);
+      points.push_back(x + offsets[k]);
     }
     t = SolveTranslation(cam, r, points, pixels);
     if (!t.allFinite() || t.z() <= 0) {

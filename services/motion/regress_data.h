@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "common/deepfake/model.h"
 #include "common/face/aligned_crop.h"
+#include "common/fit/marker_calibration.h"
 #include "common/fit/rigid_fit.h"
 #include "common/head/head_mesh.h"
 #include "common/motion/performance.h"
@@ -65,23 +66,37 @@ struct AlignedSynthetic {
   cv::Mat crop;  // 8-bit BGR, crop_px square
   regress::SyntheticExample label;
 };
+// The crop is aligned by `landmarks` (the rig's markers, as the deepfake was trained);
+// the landmark label is `label_px` when given (image pixels), else the same markers.
 absl::StatusOr<AlignedSynthetic> AlignSynthetic(const cv::Mat& image_bgr,
                                                 const std::vector<render::ProjectedLandmark>& landmarks,
                                                 const Eigen::Matrix3d& cam_from_head,
                                                 const Eigen::VectorXf& weights,
-                                                const face::FaceTemplate& tmpl, int crop_px);
-// Every sample of a stored segmentation set (images read from the store).
-absl::StatusOr<std::vector<AlignedSynthetic>> AlignSegSet(ObjectStore* store,
-                                                          const motion::SegSetDataset& dataset,
-                                                          int crop_px,
-                                                          const CancelToken* cancel = nullptr);
+                                                const face::FaceTemplate& tmpl, int crop_px,
+                                                const face::Landmarks2d* label_px = nullptr);
+
+// Where the detector would put a sample's 68 landmarks: its head-frame markers moved by the
+// avatar's marker calibration at the sample's jawOpen, projected by its camera (image
+// pixels). With a zero calibration, the sample's own projected markers.
+face::Landmarks2d CalibratedLandmarks(const motion::SegSampleInfo& sample,
+                                      const fit::MarkerCalibration& calibration);
+
+// Every sample of a stored segmentation set (images read from the store). With a non-zero
+// `label_calibration` the landmark labels are CalibratedLandmarks (the detector's definition
+// the real frames' labels use); crops are aligned by the plain markers either way.
+absl::StatusOr<std::vector<AlignedSynthetic>> AlignSegSet(
+    ObjectStore* store, const motion::SegSetDataset& dataset, int crop_px,
+    const CancelToken* cancel = nullptr, const fit::MarkerCalibration* label_calibration = nullptr);
 
 // Turns predictions for frames into frame solves. Holds the rig and marker tables.
 class PredictionToFrame {
  public:
-  // mesh and rig must outlive this object.
-  static absl::StatusOr<PredictionToFrame> Create(const head::HeadMesh& mesh, const rig::Rig& rig,
-                                                  double fov_x_deg);
+  // mesh and rig must outlive this object. `calibration`: the marker calibration the
+  // regressor's landmark labels were made with (AlignSegSet), so the predicted landmarks are
+  // matched to the same calibrated markers; zero for plain markers.
+  static absl::StatusOr<PredictionToFrame> Create(
+      const head::HeadMesh& mesh, const rig::Rig& rig, double fov_x_deg,
+      const fit::MarkerCalibration& calibration = fit::MarkerCalibration());
   // The frame's cam_from_head: rotation = the prediction in the crop camera, rotated back
   // into the frame's camera (in-plane crop rotation, then the off-axis ray to the head);
   // translation = least squares of the predicted rigid landmarks (mapped to image pixels)
@@ -96,6 +111,7 @@ class PredictionToFrame {
   const rig::Rig* rig_;
   double fov_x_deg_;
   fit::RigidFitContext context_;
+  fit::MarkerCalibration calibration_;
 };
 
 }  // namespace avatar

@@ -126,6 +126,134 @@ TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
   EXPECT_NEAR(got.weights[rig::kJawOpen], 0.3f, 1e-6);
 }
 
+// A rendered synthetic sample as the regress stage reads it back from its dataset.
+motion::SegSampleInfo RenderedSample(const head::HeadMesh& mesh, const rig::Rig& rig,
+                                     float jaw_open) {
+  auto renderer = motion::PosedHeadRenderer::Create(mesh, rig, 128, 18, 0.8);
+  EXPECT_TRUE(renderer.ok()) << renderer.status();
+  motion::RigSample params;
+  params.pitch_deg = 5;
+  params.yaw_deg = -20;
+  params.roll_deg = 3;
+  params.weights = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  params.weights[rig::kJawOpen] = jaw_open;
+  motion::SegSample out;
+  EXPECT_TRUE((*renderer)->Render(params, {}, &out).ok());
+  motion::SegSampleInfo info;
+  info.params = params;
+  info.camera = out.camera;
+  info.landmarks_head = out.landmarks_head;
+  info.landmarks = out.landmarks;
+  return info;
+}
+
+// A calibration that moves every marker 4 mm along the head frame's -y, and the chin and lower
+// lip 6 mm more per unit of jawOpen.
+fit::MarkerCalibration TestCalibration() {
+  fit::MarkerCalibration c;
+  for (int k = 0; k < head::kNumLandmarks68; ++k) {
+    c.constant[k] = Eigen::Vector3d(0, -0.004, 0);
+    if (k == 8 || (k >= 56 && k <= 58)) c.per_jaw_open[k] = Eigen::Vector3d(0, -0.006, 0.001);
+  }
+  return c;
+}
+
+TEST(CalibratedLandmarksTest, ZeroCalibrationReproducesTheRenderersProjection) {
+  auto mesh = head::LoadTemplateHead();
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  auto rig = rig::BuildArkitRig(*mesh);
+  ASSERT_TRUE(rig.ok()) << rig.status();
+  const motion::SegSampleInfo s = RenderedSample(*mesh, *rig, 0.4f);
+  ASSERT_EQ(s.landmarks.size(), 68u);
+  ASSERT_EQ(s.landmarks_head.size(), 68u);
+  // Recomputed from the head-frame points with a zero offset through the camera: the same
+  // pixels the renderer projected (so a calibrated label differs by the offsets alone).
+  fit::MarkerCalibration tiny;
+  tiny.constant[0] = Eigen::Vector3d(1e-12, 0, 0);  // not IsZero(): takes the projection path
+  const face::Landmarks2d recomputed = CalibratedLandmarks(s, tiny);
+  for (int k = 0; k < 68; ++k) {
+    EXPECT_LT((recomputed[k] - s.landmarks[k].pixel.cast<double>()).norm(), 1e-3) << k;
+  }
+  const face::Landmarks2d plain = CalibratedLandmarks(s, fit::MarkerCalibration());
+  for (int k = 0; k < 68; ++k) EXPECT_EQ(plain[k], s.landmarks[k].pixel.cast<double>()) << k;
+}
+
+TEST(CalibratedLandmarksTest, OffsetsFollowTheSamplesJawOpen) {
+  auto mesh = head::LoadTemplateHead();
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  auto rig = rig::BuildArkitRig(*mesh);
+  ASSERT_TRUE(rig.ok()) << rig.status();
+  const fit::MarkerCalibration c = TestCalibration();
+  for (float jaw : {0.0f, 0.8f}) {
+    SCOPED_TRACE(jaw);
+    const motion::SegSampleInfo s = RenderedSample(*mesh, *rig, jaw);
+    const face::Landmarks2d got = CalibratedLandmarks(s, c);
+    const fit::MarkerOffsets68 offsets = c.OffsetsAt(jaw);
+    for (int k = 0; k < 68; ++k) {
+      const Eigen::Vector3d x =
+          s.camera.cam_from_world * (s.landmarks_head[k].cast<double>() + offsets[k]);
+      EXPECT_LT((got[k] - s.camera.ProjectCam(x)).norm(), 1e-9) << k;
+    }
+    // The chin moves further than the brow when the jaw is open, not when it is closed.
+    const double chin = (got[8] - s.landmarks[8].pixel.cast<double>()).norm();
+    const double brow = (got[19] - s.landmarks[19].pixel.cast<double>()).norm();
+    EXPECT_GT(brow, 0.1);
+    if (jaw > 0) {
+      EXPECT_GT(chin, 1.5 * brow);
+    } else {
+      EXPECT_NEAR(chin, brow, 0.5 * brow);
+    }
+  }
+}
+
+// Predicted landmarks in the calibrated definition are placed against the calibrated markers:
+// the pose comes back exactly with the calibration and is off without it.
+TEST(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
+  auto mesh = head::LoadTemplateHead();
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  auto rig = rig::BuildArkitRig(*mesh);
+  ASSERT_TRUE(rig.ok()) << rig.status();
+  constexpr double kFov = 40;
+  constexpr int kW = 640, kH = 480;
+  const fit::MarkerCalibration c = TestCalibration();
+  Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  w[rig::kJawOpen] = 0.5f;
+  Eigen::Matrix3Xf posed;
+  ASSERT_TRUE(rig::EvaluateRig(*rig, w, &posed).ok());
+  const motion::FrameSolve truth = Pose(4, -15, 2, {0.03, 0.02, -0.6});
+  const Eigen::Isometry3d cam_from_head = CameraFromPose(truth);
+  const render::Camera cam = render::Camera::FromFov(kW, kH, kFov, cam_from_head);
+  const fit::MarkerOffsets68 offsets = c.OffsetsAt(0.5);
+  std::array<Eigen::Vector2d, regress::kNumLandmarks> px;
+  const auto& frontal = head::FrontalLandmarks68();
+  for (int k = 0; k < regress::kNumLandmarks; ++k) {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int j = 0; j < 3; ++j) x += frontal[k].weight[j] * posed.col(frontal[k].vertex[j]).cast<double>();
+    px[k] = cam.ProjectCam(cam_from_head * (x + offsets[k]));
+  }
+  const face::Similarity2d image_from_crop = Similarity(1.5, -5, 180, 70);
+  constexpr int kCropPx = 128;
+  regress::Prediction pred;
+  pred.weights = w;
+  pred.landmarks = CropLandmarks(px, image_from_crop, kCropPx);
+  const Eigen::Matrix3d ray =
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), cam_from_head.translation().normalized())
+          .toRotationMatrix();
+  CropPose(ray.transpose() * cam_from_head.linear(), image_from_crop, &pred.pitch_deg, &pred.yaw_deg,
+           &pred.roll_deg);
+
+  auto calibrated = PredictionToFrame::Create(*mesh, *rig, kFov, c);
+  auto plain = PredictionToFrame::Create(*mesh, *rig, kFov);
+  ASSERT_TRUE(calibrated.ok() && plain.ok());
+  motion::FrameSolve got, got_plain;
+  ASSERT_TRUE(calibrated->Convert(pred, image_from_crop, kCropPx, kW, kH, &got).ok());
+  ASSERT_TRUE(plain->Convert(pred, image_from_crop, kCropPx, kW, kH, &got_plain).ok());
+  EXPECT_NEAR(got.pitch_deg, truth.pitch_deg, kAngleTolDeg);
+  EXPECT_NEAR(got.yaw_deg, truth.yaw_deg, kAngleTolDeg);
+  EXPECT_LT((got.translation_m - truth.translation_m).norm(), kTranslationTolM);
+  EXPECT_GT((got_plain.translation_m - truth.translation_m).norm(), 2 * kTranslationTolM);
+}
+
 TEST(PredictionToFrameTest, RejectsBadInput) {
   auto mesh = head::LoadTemplateHead();
   ASSERT_TRUE(mesh.ok());

@@ -12,6 +12,7 @@
 #include "common/deepfake/model.h"
 #include "common/motion/segset_dataset.h"
 #include "common/util/status_macros.h"
+#include "services/motion/motion_head.h"
 #include "services/motion/motion_stages.h"
 #include "services/motion/regress_data.h"
 #include "services/stage/analysed_frames.h"
@@ -71,7 +72,18 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   auto refined = ctx.Input("refine.dataset");
   if (refined.ok()) segset_prefix = *refined;
   ASSIGN_OR_RETURN(motion::SegSetDataset ds, motion::ReadSegSetManifest(ctx.store, segset_prefix));
-  ASSIGN_OR_RETURN(std::vector<AlignedSynthetic> aligned, AlignSegSet(ctx.store, ds, res, ctx.cancel));
+  // The real frames' landmark labels are the detector's; with an avatar, the synthetic labels
+  // are the rig's markers moved to where the detector puts them on this avatar (its marker
+  // calibration), so the two label sets mean the same points.
+  ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  nlohmann::json calibration_report;
+  if (!head.texture_image.empty()) {
+    ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
+  }
+  ASSIGN_OR_RETURN(const fit::MarkerCalibration calibration,
+                   MarkerCalibrationFor(options, ctx, head, &calibration_report));
+  ASSIGN_OR_RETURN(std::vector<AlignedSynthetic> aligned,
+                   AlignSegSet(ctx.store, ds, res, ctx.cancel, &calibration));
   std::vector<cv::Mat> synth_crops;
   std::vector<regress::SyntheticExample> synth;
   for (AlignedSynthetic& a : aligned) {
@@ -109,6 +121,11 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
   const std::string key = ctx.output_prefix() + "regressor.pt";
   RETURN_IF_ERROR(ctx.store->Put(key, bytes).status());
+  if (!calibration.IsZero()) {
+    const std::string calibration_key = ctx.output_prefix() + "marker_calibration.txt";
+    RETURN_IF_ERROR(ctx.store->Put(calibration_key, calibration.ToText()).status());
+    result.outputs["marker_calibration"] = calibration_key;
+  }
   const regress::TrainingReport& r = regressor->report();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -128,6 +145,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
          {"expression", r.stage3_expression},
          {"synthetic_hinge", r.stage3_synthetic_hinge},
          {"real_hinge", r.stage3_real_hinge}}},
+       {"marker_calibration", calibration_report},
        {"training_seconds", r.seconds},
        {"stage_seconds", seconds}}));
   result.outputs["model"] = key;

@@ -146,6 +146,29 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   ASSERT_TRUE(report.contains("landmark_rms_iod_calibrated")) << report.dump();
   EXPECT_LT(report["landmark_rms_iod_calibrated"].get<double>(),
             report["landmark_rms_iod"].get<double>());
+
+  // The regressor on the same avatar labels its synthetic landmarks with the calibration (the
+  // detector's definition, as its real labels) and places the head against the same markers.
+  v1::MotionOptions ro;  // solver "" = the regressor, sized to run in seconds
+  ro.set_extract_fps(5);
+  ro.set_synthetic_samples(60);
+  ro.set_train_steps(4);
+  ro.set_regressor_steps(40);
+  ro.set_marker_calibration_renders(40);
+  auto rtrack = client->TrackMotion(video->video_id(), final_job->avatar_id(), ro);
+  ASSERT_TRUE(rtrack.ok()) << rtrack.status();
+  auto rdone = client->Wait(rtrack->job_id());
+  ASSERT_TRUE(rdone.ok()) << rdone.status();
+  ASSERT_EQ(rdone->state(), v1::SUCCEEDED) << rdone->DebugString();
+  ASSERT_TRUE(
+      client->Download(rtrack->job_id(), "regress/report.json", out.path() + "/rr.json").ok());
+  auto rreport = nlohmann::json::parse(ReadFileOrDie(out.path() + "/rr.json"));
+  ASSERT_TRUE(rreport["marker_calibration"]["applied"].get<bool>()) << rreport.dump();
+  ASSERT_TRUE(
+      client->Download(rtrack->job_id(), "solve/report.json", out.path() + "/rs.json").ok());
+  auto rsolve = nlohmann::json::parse(ReadFileOrDie(out.path() + "/rs.json"));
+  EXPECT_TRUE(rsolve["marker_calibration"]["applied"].get<bool>()) << rsolve.dump();
+  EXPECT_GT(rsolve["frames_with_face"].get<int>(), 0);
 }
 
 TEST(PlatformTest, AnalyzeAndCurateProduceDatasets) {
