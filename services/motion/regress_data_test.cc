@@ -78,6 +78,36 @@ TEST(CropPoseTest, SyntheticCamerasReadBackAsTheirSampledPose) {
   EXPECT_NEAR(got.roll_deg, params.roll_deg, 1e-3);
 }
 
+// The prediction a perfect regressor makes for a head at `truth` with weights `w`: the
+// rig's markers (moved by `offsets`) projected into a 640x480 frame and read in the crop, and
+// the pose as the crop camera sees it (relative to the ray to the head).
+regress::Prediction ExactPrediction(const rig::Rig& rig, const Eigen::VectorXf& w,
+                                    const motion::FrameSolve& truth,
+                                    const fit::MarkerOffsets68& offsets,
+                                    const face::Similarity2d& image_from_crop, int crop_px,
+                                    double fov_deg) {
+  Eigen::Matrix3Xf posed;
+  EXPECT_TRUE(rig::EvaluateRig(rig, w, &posed).ok());
+  const Eigen::Isometry3d cam_from_head = CameraFromPose(truth);
+  const render::Camera cam = render::Camera::FromFov(640, 480, fov_deg, cam_from_head);
+  std::array<Eigen::Vector2d, regress::kNumLandmarks> px;
+  const auto& frontal = head::FrontalLandmarks68();
+  for (int k = 0; k < regress::kNumLandmarks; ++k) {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int j = 0; j < 3; ++j) x += frontal[k].weight[j] * posed.col(frontal[k].vertex[j]).cast<double>();
+    px[k] = cam.ProjectCam(cam_from_head * (x + offsets[k]));
+  }
+  regress::Prediction pred;
+  pred.weights = w;
+  pred.landmarks = CropLandmarks(px, image_from_crop, crop_px);
+  const Eigen::Matrix3d ray =
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), cam_from_head.translation().normalized())
+          .toRotationMatrix();
+  CropPose(ray.transpose() * cam_from_head.linear(), image_from_crop, &pred.pitch_deg, &pred.yaw_deg,
+           &pred.roll_deg);
+  return pred;
+}
+
 TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
   auto mesh = head::LoadTemplateHead();
   ASSERT_TRUE(mesh.ok()) << mesh.status();
@@ -91,30 +121,12 @@ TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
   Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
   w[rig::kJawOpen] = 0.3f;
   w[rig::kMouthSmileLeft] = 0.5f;
-  Eigen::Matrix3Xf posed;
-  ASSERT_TRUE(rig::EvaluateRig(*rig, w, &posed).ok());
   // Off the optical axis, so the ray correction matters.
   const motion::FrameSolve truth = Pose(6, 22, -3, {0.07, -0.04, -0.55});
-  const Eigen::Isometry3d cam_from_head = CameraFromPose(truth);
-  const render::Camera cam = render::Camera::FromFov(kW, kH, kFov, cam_from_head);
-  std::array<Eigen::Vector2d, regress::kNumLandmarks> px;
-  const auto& frontal = head::FrontalLandmarks68();
-  for (int k = 0; k < regress::kNumLandmarks; ++k) {
-    Eigen::Vector3d x = Eigen::Vector3d::Zero();
-    for (int j = 0; j < 3; ++j) x += frontal[k].weight[j] * posed.col(frontal[k].vertex[j]).cast<double>();
-    px[k] = cam.ProjectCam(cam_from_head * x);
-  }
   const face::Similarity2d image_from_crop = Similarity(1.7, 8, 210, 90);
   constexpr int kCropPx = 128;
-  regress::Prediction pred;
-  pred.weights = w;
-  pred.landmarks = CropLandmarks(px, image_from_crop, kCropPx);
-  // What a crop of an off-axis head looks like: the rotation relative to the ray to it.
-  const Eigen::Matrix3d ray =
-      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), cam_from_head.translation().normalized())
-          .toRotationMatrix();
-  CropPose(ray.transpose() * cam_from_head.linear(), image_from_crop, &pred.pitch_deg, &pred.yaw_deg,
-           &pred.roll_deg);
+  const regress::Prediction pred = ExactPrediction(*rig, w, truth, fit::ZeroMarkerOffsets(),
+                                                   image_from_crop, kCropPx, kFov);
 
   motion::FrameSolve got;
   ASSERT_TRUE(placer->Convert(pred, image_from_crop, kCropPx, kW, kH, &got).ok());
@@ -218,29 +230,11 @@ TEST(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
   const fit::MarkerCalibration c = TestCalibration();
   Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
   w[rig::kJawOpen] = 0.5f;
-  Eigen::Matrix3Xf posed;
-  ASSERT_TRUE(rig::EvaluateRig(*rig, w, &posed).ok());
   const motion::FrameSolve truth = Pose(4, -15, 2, {0.03, 0.02, -0.6});
-  const Eigen::Isometry3d cam_from_head = CameraFromPose(truth);
-  const render::Camera cam = render::Camera::FromFov(kW, kH, kFov, cam_from_head);
-  const fit::MarkerOffsets68 offsets = c.OffsetsAt(0.5);
-  std::array<Eigen::Vector2d, regress::kNumLandmarks> px;
-  const auto& frontal = head::FrontalLandmarks68();
-  for (int k = 0; k < regress::kNumLandmarks; ++k) {
-    Eigen::Vector3d x = Eigen::Vector3d::Zero();
-    for (int j = 0; j < 3; ++j) x += frontal[k].weight[j] * posed.col(frontal[k].vertex[j]).cast<double>();
-    px[k] = cam.ProjectCam(cam_from_head * (x + offsets[k]));
-  }
   const face::Similarity2d image_from_crop = Similarity(1.5, -5, 180, 70);
   constexpr int kCropPx = 128;
-  regress::Prediction pred;
-  pred.weights = w;
-  pred.landmarks = CropLandmarks(px, image_from_crop, kCropPx);
-  const Eigen::Matrix3d ray =
-      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), cam_from_head.translation().normalized())
-          .toRotationMatrix();
-  CropPose(ray.transpose() * cam_from_head.linear(), image_from_crop, &pred.pitch_deg, &pred.yaw_deg,
-           &pred.roll_deg);
+  const regress::Prediction pred =
+      ExactPrediction(*rig, w, truth, c.OffsetsAt(0.5), image_from_crop, kCropPx, kFov);
 
   auto calibrated = PredictionToFrame::Create(*mesh, *rig, kFov, c);
   auto plain = PredictionToFrame::Create(*mesh, *rig, kFov);
