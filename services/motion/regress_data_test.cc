@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "common/fit/synthetic_scene.h"
 #include "common/head/landmarks68.h"
 #include "common/head/template_head.h"
 #include "common/motion/random_rig_set.h"
@@ -109,10 +110,10 @@ regress::Prediction ExactPrediction(const rig::Rig& rig, const Eigen::VectorXf& 
 }
 
 TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
-  auto mesh = head::LoadTemplateHead();
-  ASSERT_TRUE(mesh.ok()) << mesh.status();
-  auto rig = rig::BuildArkitRig(*mesh);
-  ASSERT_TRUE(rig.ok()) << rig.status();
+  const auto& shared = fit::testing::SharedTemplateRig();
+  ASSERT_TRUE(shared.ok()) << shared.status();
+  const head::HeadMesh* mesh = &shared->mesh;
+  const rig::Rig* rig = &shared->rig;
   constexpr double kFov = 40;
   constexpr int kW = 640, kH = 480;
   auto placer = PredictionToFrame::Create(*mesh, *rig, kFov);
@@ -171,10 +172,10 @@ fit::MarkerCalibration TestCalibration() {
 }
 
 TEST(CalibratedLandmarksTest, ZeroCalibrationReproducesTheRenderersProjection) {
-  auto mesh = head::LoadTemplateHead();
-  ASSERT_TRUE(mesh.ok()) << mesh.status();
-  auto rig = rig::BuildArkitRig(*mesh);
-  ASSERT_TRUE(rig.ok()) << rig.status();
+  const auto& shared = fit::testing::SharedTemplateRig();
+  ASSERT_TRUE(shared.ok()) << shared.status();
+  const head::HeadMesh* mesh = &shared->mesh;
+  const rig::Rig* rig = &shared->rig;
   const motion::SegSampleInfo s = RenderedSample(*mesh, *rig, 0.4f);
   ASSERT_EQ(s.landmarks.size(), 68u);
   ASSERT_EQ(s.landmarks_head.size(), 68u);
@@ -191,10 +192,10 @@ TEST(CalibratedLandmarksTest, ZeroCalibrationReproducesTheRenderersProjection) {
 }
 
 TEST(CalibratedLandmarksTest, OffsetsFollowTheSamplesJawOpen) {
-  auto mesh = head::LoadTemplateHead();
-  ASSERT_TRUE(mesh.ok()) << mesh.status();
-  auto rig = rig::BuildArkitRig(*mesh);
-  ASSERT_TRUE(rig.ok()) << rig.status();
+  const auto& shared = fit::testing::SharedTemplateRig();
+  ASSERT_TRUE(shared.ok()) << shared.status();
+  const head::HeadMesh* mesh = &shared->mesh;
+  const rig::Rig* rig = &shared->rig;
   const fit::MarkerCalibration c = TestCalibration();
   for (float jaw : {0.0f, 0.8f}) {
     SCOPED_TRACE(jaw);
@@ -221,10 +222,10 @@ TEST(CalibratedLandmarksTest, OffsetsFollowTheSamplesJawOpen) {
 // Predicted landmarks in the calibrated definition are placed against the calibrated markers:
 // the pose comes back exactly with the calibration and is off without it.
 TEST(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
-  auto mesh = head::LoadTemplateHead();
-  ASSERT_TRUE(mesh.ok()) << mesh.status();
-  auto rig = rig::BuildArkitRig(*mesh);
-  ASSERT_TRUE(rig.ok()) << rig.status();
+  const auto& shared = fit::testing::SharedTemplateRig();
+  ASSERT_TRUE(shared.ok()) << shared.status();
+  const head::HeadMesh* mesh = &shared->mesh;
+  const rig::Rig* rig = &shared->rig;
   constexpr double kFov = 40;
   constexpr int kW = 640, kH = 480;
   const fit::MarkerCalibration c = TestCalibration();
