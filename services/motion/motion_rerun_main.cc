@@ -31,7 +31,8 @@ ABSL_FLAG(std::string, out, "", "where to write the solve's performance JSON (re
 ABSL_FLAG(int, stage1_steps, -1, "override the regressor's stage-1 steps");
 ABSL_FLAG(int, stage2_steps, -1, "override the regressor's stage-2 steps");
 ABSL_FLAG(int, stage3_steps, -1, "override the regressor's stage-3 steps (0 = no real fine-tune)");
-ABSL_FLAG(double, real_landmark_weight, -1, "override the stage-3 real hinge weight");
+ABSL_FLAG(double, real_landmark_weight, -1,
+          "override the stage-3 real hinge weight (with calibrated labels too)");
 ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised crop units)");
 ABSL_FLAG(std::string, avatar_key, "",
           "store key of the avatar GLB the job tracked with (e.g. tenants/default/jobs/"
@@ -63,6 +64,7 @@ absl::Status Run() {
   if (absl::GetFlag(FLAGS_landmark_delta) >= 0) ro.landmark_delta = absl::GetFlag(FLAGS_landmark_delta);
   if (absl::GetFlag(FLAGS_real_landmark_weight) >= 0) {
     ro.real_landmark_weight = absl::GetFlag(FLAGS_real_landmark_weight);
+    options.calibrated_real_landmark_weight = ro.real_landmark_weight;
   }
 
   // The stage inputs as the coordinator passes them, from the storage layout.

@@ -58,6 +58,12 @@ struct MotionStageOptions {
     o.landmark_delta = 0.003;
     return o;
   }();
+  // The stage-3 real hinge weight instead, when the synthetic landmark labels are calibrated
+  // to the detector (an avatar with a texture): with both label sets in one definition the
+  // strong hinge is no longer needed against their disagreement, and 1x gave the lowest
+  // held-out landmark error of 1, 3, 10, 20, 50 and 200x on an avatar's synthetic clip
+  // (docs/PERFORMANCE.md, "calibrated labels").
+  double calibrated_real_landmark_weight = 1.0;
   // Every this many usable frames one is kept out of the regressor's training; the solve
   // report gives the landmark error on those frames separately (<= 1: none held out).
   int regress_holdout_every = 10;

@@ -84,6 +84,10 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
                    MarkerCalibrationFor(options, ctx, head, &calibration_report));
   ASSIGN_OR_RETURN(std::vector<AlignedSynthetic> aligned,
                    AlignSegSet(ctx.store, ds, res, ctx.cancel, &calibration));
+  if (!calibration.IsZero()) {
+    ro.real_landmark_weight = options.calibrated_real_landmark_weight;
+    RETURN_IF_ERROR(ro.Validate());
+  }
   std::vector<cv::Mat> synth_crops;
   std::vector<regress::SyntheticExample> synth;
   for (AlignedSynthetic& a : aligned) {
@@ -146,6 +150,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
          {"synthetic_hinge", r.stage3_synthetic_hinge},
          {"real_hinge", r.stage3_real_hinge}}},
        {"marker_calibration", calibration_report},
+       {"real_landmark_weight", ro.real_landmark_weight},
        {"training_seconds", r.seconds},
        {"stage_seconds", seconds}}));
   result.outputs["model"] = key;
