@@ -42,8 +42,15 @@ int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
 
   avatar::AllocatorOptions allocator;
-  allocator.trim_threshold_bytes = absl::GetFlag(FLAGS_malloc_trim_threshold_mb) << 20;
-  allocator.mmap_threshold_bytes = absl::GetFlag(FLAGS_malloc_mmap_threshold_mb) << 20;
+  const int64_t trim_mb = absl::GetFlag(FLAGS_malloc_trim_threshold_mb);
+  const int64_t mmap_mb = absl::GetFlag(FLAGS_malloc_mmap_threshold_mb);
+  if (trim_mb < 0 || trim_mb >= 2048 || mmap_mb < 0 || mmap_mb >= 2048) {
+    std::cerr << "INVALID_ARGUMENT: --malloc_trim_threshold_mb and --malloc_mmap_threshold_mb "
+                 "must be in [0, 2048)\n";
+    return 1;
+  }
+  allocator.trim_threshold_bytes = trim_mb << 20;
+  allocator.mmap_threshold_bytes = mmap_mb << 20;
   if (absl::Status st = avatar::ConfigureAllocator(allocator);
       !st.ok() && st.code() != absl::StatusCode::kUnimplemented) {
     std::cerr << avatar::StatusCodeName(st.code()) << ": --malloc_*: " << st.message() << "\n";

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <filesystem>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -52,6 +53,24 @@ int WaitExit(pid_t pid, double timeout_s) {
   kill(pid, SIGKILL);
   waitpid(pid, nullptr, 0);
   return -1;
+}
+
+// Heap settings glibc cannot take stop the binary before it opens anything.
+TEST(AvatardBinaryTest, RejectsBadAllocatorFlags) {
+  TempDir dir;
+  for (const char* flag : {"--malloc_mmap_threshold_mb=64", "--malloc_trim_threshold_mb=-1",
+                           "--malloc_trim_threshold_mb=16"}) {  // 16 < the 32 MiB mmap default
+    SCOPED_TRACE(flag);
+    pid_t pid = fork();
+    if (pid == 0) {
+      const std::string d = "--data_dir=" + dir.path() + "/data";
+      execl(AVATARD_PATH, AVATARD_PATH, d.c_str(), "--listen=127.0.0.1:0", flag,
+            static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    EXPECT_EQ(WaitExit(pid, 10), 1);
+    EXPECT_FALSE(std::filesystem::exists(dir.path() + "/data")) << "opened the data dir";
+  }
 }
 
 TEST(AvatardBinaryTest, SigtermMidStageThenResume) {
