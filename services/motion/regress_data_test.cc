@@ -34,6 +34,21 @@ motion::FrameSolve Pose(double pitch, double yaw, double roll, Eigen::Vector3d t
   return f;
 }
 
+// The template head and its rig, built once for every test that needs them.
+class TemplateRigTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const auto& shared = fit::testing::SharedTemplateRig();
+    ASSERT_TRUE(shared.ok()) << shared.status();
+    mesh_ = &shared->mesh;
+    rig_ = &shared->rig;
+  }
+  static inline const head::HeadMesh* mesh_ = nullptr;
+  static inline const rig::Rig* rig_ = nullptr;
+};
+class CalibratedLandmarksTest : public TemplateRigTest {};
+class PredictionToFrameTest : public TemplateRigTest {};
+
 TEST(CropPoseTest, IdentityCropKeepsThePose) {
   const face::Similarity2d identity = Similarity(1, 0, 0, 0);
   double p, y, r;
@@ -109,14 +124,10 @@ regress::Prediction ExactPrediction(const rig::Rig& rig, const Eigen::VectorXf& 
   return pred;
 }
 
-TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
-  const auto& shared = fit::testing::SharedTemplateRig();
-  ASSERT_TRUE(shared.ok()) << shared.status();
-  const head::HeadMesh* mesh = &shared->mesh;
-  const rig::Rig* rig = &shared->rig;
+TEST_F(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
   constexpr double kFov = 40;
   constexpr int kW = 640, kH = 480;
-  auto placer = PredictionToFrame::Create(*mesh, *rig, kFov);
+  auto placer = PredictionToFrame::Create(*mesh_, *rig_, kFov);
   ASSERT_TRUE(placer.ok()) << placer.status();
 
   Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
@@ -126,7 +137,7 @@ TEST(PredictionToFrameTest, RecoversPoseAndTranslationFromExactLandmarks) {
   const motion::FrameSolve truth = Pose(6, 22, -3, {0.07, -0.04, -0.55});
   const face::Similarity2d image_from_crop = Similarity(1.7, 8, 210, 90);
   constexpr int kCropPx = 128;
-  const regress::Prediction pred = ExactPrediction(*rig, w, truth, fit::ZeroMarkerOffsets(),
+  const regress::Prediction pred = ExactPrediction(*rig_, w, truth, fit::ZeroMarkerOffsets(),
                                                    image_from_crop, kCropPx, kFov);
 
   motion::FrameSolve got;
@@ -171,12 +182,8 @@ fit::MarkerCalibration TestCalibration() {
   return c;
 }
 
-TEST(CalibratedLandmarksTest, ZeroCalibrationReproducesTheRenderersProjection) {
-  const auto& shared = fit::testing::SharedTemplateRig();
-  ASSERT_TRUE(shared.ok()) << shared.status();
-  const head::HeadMesh* mesh = &shared->mesh;
-  const rig::Rig* rig = &shared->rig;
-  const motion::SegSampleInfo s = RenderedSample(*mesh, *rig, 0.4f);
+TEST_F(CalibratedLandmarksTest, ZeroCalibrationReproducesTheRenderersProjection) {
+  const motion::SegSampleInfo s = RenderedSample(*mesh_, *rig_, 0.4f);
   ASSERT_EQ(s.landmarks.size(), 68u);
   ASSERT_EQ(s.landmarks_head.size(), 68u);
   // Recomputed from the head-frame points with a zero offset through the camera: the same
@@ -191,15 +198,11 @@ TEST(CalibratedLandmarksTest, ZeroCalibrationReproducesTheRenderersProjection) {
   for (int k = 0; k < 68; ++k) EXPECT_EQ(plain[k], s.landmarks[k].pixel.cast<double>()) << k;
 }
 
-TEST(CalibratedLandmarksTest, OffsetsFollowTheSamplesJawOpen) {
-  const auto& shared = fit::testing::SharedTemplateRig();
-  ASSERT_TRUE(shared.ok()) << shared.status();
-  const head::HeadMesh* mesh = &shared->mesh;
-  const rig::Rig* rig = &shared->rig;
+TEST_F(CalibratedLandmarksTest, OffsetsFollowTheSamplesJawOpen) {
   const fit::MarkerCalibration c = TestCalibration();
   for (float jaw : {0.0f, 0.8f}) {
     SCOPED_TRACE(jaw);
-    const motion::SegSampleInfo s = RenderedSample(*mesh, *rig, jaw);
+    const motion::SegSampleInfo s = RenderedSample(*mesh_, *rig_, jaw);
     const face::Landmarks2d got = CalibratedLandmarks(s, c);
     const fit::MarkerOffsets68 offsets = c.OffsetsAt(jaw);
     for (int k = 0; k < 68; ++k) {
@@ -221,11 +224,7 @@ TEST(CalibratedLandmarksTest, OffsetsFollowTheSamplesJawOpen) {
 
 // Predicted landmarks in the calibrated definition are placed against the calibrated markers:
 // the pose comes back exactly with the calibration and is off without it.
-TEST(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
-  const auto& shared = fit::testing::SharedTemplateRig();
-  ASSERT_TRUE(shared.ok()) << shared.status();
-  const head::HeadMesh* mesh = &shared->mesh;
-  const rig::Rig* rig = &shared->rig;
+TEST_F(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
   constexpr double kFov = 40;
   constexpr int kW = 640, kH = 480;
   const fit::MarkerCalibration c = TestCalibration();
@@ -235,10 +234,10 @@ TEST(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
   const face::Similarity2d image_from_crop = Similarity(1.5, -5, 180, 70);
   constexpr int kCropPx = 128;
   const regress::Prediction pred =
-      ExactPrediction(*rig, w, truth, c.OffsetsAt(0.5), image_from_crop, kCropPx, kFov);
+      ExactPrediction(*rig_, w, truth, c.OffsetsAt(0.5), image_from_crop, kCropPx, kFov);
 
-  auto calibrated = PredictionToFrame::Create(*mesh, *rig, kFov, c);
-  auto plain = PredictionToFrame::Create(*mesh, *rig, kFov);
+  auto calibrated = PredictionToFrame::Create(*mesh_, *rig_, kFov, c);
+  auto plain = PredictionToFrame::Create(*mesh_, *rig_, kFov);
   ASSERT_TRUE(calibrated.ok() && plain.ok());
   motion::FrameSolve got, got_plain;
   ASSERT_TRUE(calibrated->Convert(pred, image_from_crop, kCropPx, kW, kH, &got).ok());
@@ -249,15 +248,11 @@ TEST(PredictionToFrameTest, PlacesCalibratedLandmarksAgainstCalibratedMarkers) {
   EXPECT_GT((got_plain.translation_m - truth.translation_m).norm(), 2 * kTranslationTolM);
 }
 
-TEST(PredictionToFrameTest, RejectsBadInput) {
-  auto mesh = head::LoadTemplateHead();
-  ASSERT_TRUE(mesh.ok());
-  auto rig = rig::BuildArkitRig(*mesh);
-  ASSERT_TRUE(rig.ok());
-  auto bad_fov = PredictionToFrame::Create(*mesh, *rig, 0);
+TEST_F(PredictionToFrameTest, RejectsBadInput) {
+  auto bad_fov = PredictionToFrame::Create(*mesh_, *rig_, 0);
   EXPECT_EQ(bad_fov.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(bad_fov.status().message().find("fov_x_deg"), std::string::npos);
-  auto placer = PredictionToFrame::Create(*mesh, *rig, 40);
+  auto placer = PredictionToFrame::Create(*mesh_, *rig_, 40);
   ASSERT_TRUE(placer.ok());
   regress::Prediction pred;
   pred.weights = Eigen::VectorXf::Zero(5);
