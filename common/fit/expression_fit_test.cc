@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "common/fit/synthetic_scene.h"
+#include "common/fit/template_rig_test_base.h"
 #include "common/head/template_head.h"
 #include "common/rig/arkit.h"
 
@@ -25,14 +26,8 @@ constexpr double kMaxJawOpenError = 0.15;
 constexpr double kMaxMarkerErrorM = 0.0015;  // fitted vs true S(w) markers, head frame RMS
 constexpr double kMaxNeutralWeightSum = 0.5;  // neutral face: the prior keeps w near 0
 
-class ExpressionFitTest : public ::testing::Test {
+class ExpressionFitTest : public fit::testing::TemplateRigTest {
  protected:
-  static void SetUpTestSuite() {
-    const auto& shared = fit::testing::SharedTemplateRig();
-    ASSERT_TRUE(shared.ok()) << shared.status();
-    mesh_ = &shared->mesh;
-    rig_ = &shared->rig;
-  }
   static const head::HeadMesh& mesh() { return *mesh_; }
   static const rig::Rig& rig() { return *rig_; }
   // Landmarks of S(w) seen by camera, with noise.
@@ -59,11 +54,7 @@ class ExpressionFitTest : public ::testing::Test {
     for (int l = 17; l < 68; ++l) s += (ma[l] - mb[l]).squaredNorm();
     return std::sqrt(s / 51);
   }
-  static const head::HeadMesh* mesh_;
-  static const rig::Rig* rig_;
 };
-const head::HeadMesh* ExpressionFitTest::mesh_ = nullptr;
-const rig::Rig* ExpressionFitTest::rig_ = nullptr;
 
 TEST_F(ExpressionFitTest, RecoversAnExpressionAndPose) {
   absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());

@@ -8,6 +8,7 @@
 
 #include "common/fit/expression_fit.h"
 #include "common/fit/synthetic_scene.h"
+#include "common/fit/template_rig_test_base.h"
 #include "common/head/template_head.h"
 #include "common/rig/arkit.h"
 
@@ -21,13 +22,11 @@ constexpr double kNoisePx = 0.5;
 constexpr double kMaxOffsetErrorM = 0.0006;  // recovered vs true offset, per landmark
 constexpr double kMaxCalibratedJawError = 0.08;
 
-class MarkerCalibrationTest : public ::testing::Test {
+class MarkerCalibrationTest : public fit::testing::TemplateRigTest {
  protected:
   static void SetUpTestSuite() {
-    const auto& shared = fit::testing::SharedTemplateRig();
-    ASSERT_TRUE(shared.ok()) << shared.status();
-    mesh_ = &shared->mesh;
-    rig_ = &shared->rig;
+    TemplateRigTest::SetUpTestSuite();
+    if (HasFatalFailure()) return;
     absl::StatusOr<RigidFitContext> c = RigidFitContext::Create(*mesh_);
     ASSERT_TRUE(c.ok()) << c.status();
     context_ = new RigidFitContext(*std::move(c));
@@ -80,13 +79,9 @@ class MarkerCalibrationTest : public ::testing::Test {
     return out;
   }
 
-  static const head::HeadMesh* mesh_;
-  static const rig::Rig* rig_;
   static RigidFitContext* context_;
 };
 
-const head::HeadMesh* MarkerCalibrationTest::mesh_ = nullptr;
-const rig::Rig* MarkerCalibrationTest::rig_ = nullptr;
 RigidFitContext* MarkerCalibrationTest::context_ = nullptr;
 
 TEST_F(MarkerCalibrationTest, RecoversTheDetectorsOffsets) {

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "common/fit/synthetic_scene.h"
+#include "common/fit/template_rig_test_base.h"
 #include "common/head/template_head.h"
 #include "common/render/camera.h"
 #include "common/rig/arkit.h"
@@ -139,14 +140,8 @@ TEST(CamFromHeadOfPoseTest, MatchesTheRigPoseSeenByAFrontalCamera) {
   EXPECT_GT((cam * p).z(), 0.4);  // in front of the camera
 }
 
-class LandmarkReprojectionTest : public ::testing::Test {
+class LandmarkReprojectionTest : public fit::testing::TemplateRigTest {
  protected:
-  static void SetUpTestSuite() {
-    const auto& shared = fit::testing::SharedTemplateRig();
-    ASSERT_TRUE(shared.ok()) << shared.status();
-    mesh_ = &shared->mesh;
-    rig_ = &shared->rig;
-  }
   static FrameSolve TruePose() {
     FrameSolve f;
     f.face_found = true;
@@ -182,11 +177,7 @@ class LandmarkReprojectionTest : public ::testing::Test {
     }
     return lm;
   }
-  static const head::HeadMesh* mesh_;
-  static const rig::Rig* rig_;
 };
-const head::HeadMesh* LandmarkReprojectionTest::mesh_ = nullptr;
-const rig::Rig* LandmarkReprojectionTest::rig_ = nullptr;
 
 TEST_F(LandmarkReprojectionTest, ExactLandmarksReprojectToZeroAndPerturbedPosesDoNot) {
   const FrameSolve truth = TruePose();

@@ -4,7 +4,7 @@
 
 #include <gtest/gtest.h>
 
-#include "common/fit/synthetic_scene.h"
+#include "common/fit/template_rig_test_base.h"
 #include "common/head/landmarks68.h"
 #include "common/head/template_head.h"
 #include "common/motion/random_rig_set.h"
@@ -34,20 +34,8 @@ motion::FrameSolve Pose(double pitch, double yaw, double roll, Eigen::Vector3d t
   return f;
 }
 
-// The template head and its rig, built once for every test that needs them.
-class TemplateRigTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    const auto& shared = fit::testing::SharedTemplateRig();
-    ASSERT_TRUE(shared.ok()) << shared.status();
-    mesh_ = &shared->mesh;
-    rig_ = &shared->rig;
-  }
-  static inline const head::HeadMesh* mesh_ = nullptr;
-  static inline const rig::Rig* rig_ = nullptr;
-};
-class CalibratedLandmarksTest : public TemplateRigTest {};
-class PredictionToFrameTest : public TemplateRigTest {};
+class CalibratedLandmarksTest : public fit::testing::TemplateRigTest {};
+class PredictionToFrameTest : public fit::testing::TemplateRigTest {};
 
 TEST(CropPoseTest, IdentityCropKeepsThePose) {
   const face::Similarity2d identity = Similarity(1, 0, 0, 0);
