@@ -199,11 +199,9 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
   // The regressor's landmarks are in the definition its labels used (the regress stage's
   // marker calibration, when it ran one): place the head against the same markers.
-  fit::MarkerCalibration calibration;
-  if (auto key = ctx.Input("regress.marker_calibration"); key.ok()) {
-    ASSIGN_OR_RETURN(std::string text, ctx.store->Get(*key));
-    ASSIGN_OR_RETURN(calibration, fit::MarkerCalibration::FromText(text));
-  }
+  ASSIGN_OR_RETURN(std::optional<fit::MarkerCalibration> stored,
+                   GetMarkerCalibration(ctx, "regress.marker_calibration"));
+  const fit::MarkerCalibration calibration = stored.value_or(fit::MarkerCalibration());
   ASSIGN_OR_RETURN(PredictionToFrame placer,
                    PredictionToFrame::Create(head.mesh, head.rig, options.landmark_fit.rigid.fov_x_deg,
                                              calibration));
@@ -340,6 +338,24 @@ absl::StatusOr<fit::MarkerCalibration> MarkerCalibrationFor(const MotionStageOpt
   (*report)["rms_iod_before"] = rep.rms_iod_before;
   (*report)["rms_iod_after"] = rep.rms_iod_after;
   return *std::move(c);
+}
+
+absl::Status PutMarkerCalibration(const StageContext& ctx, const fit::MarkerCalibration& table,
+                                  StageResult* result) {
+  if (table.IsZero()) return absl::OkStatus();
+  const std::string key = ctx.output_prefix() + "marker_calibration.txt";
+  RETURN_IF_ERROR(ctx.store->Put(key, table.ToText()).status());
+  result->outputs["marker_calibration"] = key;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::optional<fit::MarkerCalibration>> GetMarkerCalibration(
+    const StageContext& ctx, const std::string& input) {
+  auto key = ctx.Input(input);
+  if (!key.ok()) return std::nullopt;
+  ASSIGN_OR_RETURN(std::string text, ctx.store->Get(*key));
+  ASSIGN_OR_RETURN(fit::MarkerCalibration table, fit::MarkerCalibration::FromText(text));
+  return table;
 }
 
 absl::StatusOr<fit::ExpressionFitOptions> LandmarkFitOptionsFor(const MotionStageOptions& options,

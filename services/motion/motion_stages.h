@@ -10,6 +10,7 @@
 #ifndef AVATAR_SERVICES_MOTION_MOTION_STAGES_H_
 #define AVATAR_SERVICES_MOTION_MOTION_STAGES_H_
 
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -93,6 +94,16 @@ absl::StatusOr<fit::MarkerCalibration> MarkerCalibrationFor(const MotionStageOpt
                                                             const StageContext& ctx,
                                                             const MotionHead& head,
                                                             nlohmann::json* report);
+
+// A stage's calibration table for the stages after it: "<output_prefix>marker_calibration.txt"
+// as output "marker_calibration" (nothing for an all-zero table). Call after the stage has
+// cleared its output prefix.
+absl::Status PutMarkerCalibration(const StageContext& ctx, const fit::MarkerCalibration& table,
+                                  StageResult* result);
+// The table an earlier stage stored under input `input` ("refine.marker_calibration"), or
+// nullopt when that stage stored none.
+absl::StatusOr<std::optional<fit::MarkerCalibration>> GetMarkerCalibration(
+    const StageContext& ctx, const std::string& input);
 
 void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* registry);
 

@@ -196,6 +196,7 @@ absl::StatusOr<StageResult> RunRefineStage(const MotionStageOptions& options,
                            {"added", added},
                            {"synthetic_out", n_synth - static_cast<int>(dropped.size()) + added},
                            {"marker_calibration", calibration_report}}));
+  RETURN_IF_ERROR(PutMarkerCalibration(ctx, fit_options.calibration, &result));
   result.outputs["dataset"] = prefix;
   result.AddArtifact("refine/manifest.json", manifest.key, "application/json");
   result.AddArtifact("refine/report.json", report_key, "application/json");

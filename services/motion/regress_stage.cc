@@ -75,16 +75,22 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   // The real frames' landmark labels are the detector's; with an avatar, the synthetic labels
   // are the rig's markers moved to where the detector puts them on this avatar (its marker
   // calibration), so the two label sets mean the same points.
-  ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+  // The refine stage's table when it made one (its gap solves ran the same calibration).
   nlohmann::json calibration_report;
-  if (!head.texture_image.empty()) {
-    ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
+  ASSIGN_OR_RETURN(std::optional<fit::MarkerCalibration> calibration,
+                   GetMarkerCalibration(ctx, "refine.marker_calibration"));
+  if (calibration.has_value()) {
+    calibration_report = {{"applied", true}, {"from", "refine"}};
+  } else {
+    ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+    if (!head.texture_image.empty()) {
+      ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
+    }
+    ASSIGN_OR_RETURN(calibration, MarkerCalibrationFor(options, ctx, head, &calibration_report));
   }
-  ASSIGN_OR_RETURN(const fit::MarkerCalibration calibration,
-                   MarkerCalibrationFor(options, ctx, head, &calibration_report));
   ASSIGN_OR_RETURN(std::vector<AlignedSynthetic> aligned,
-                   AlignSegSet(ctx.store, ds, res, ctx.cancel, &calibration));
-  if (!calibration.IsZero()) {
+                   AlignSegSet(ctx.store, ds, res, ctx.cancel, &*calibration));
+  if (!calibration->IsZero()) {
     ro.real_landmark_weight = options.calibrated_real_landmark_weight;
     RETURN_IF_ERROR(ro.Validate());
   }
@@ -125,11 +131,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   RETURN_IF_ERROR(ctx.store->DeletePrefix(ctx.output_prefix()).status());
   const std::string key = ctx.output_prefix() + "regressor.pt";
   RETURN_IF_ERROR(ctx.store->Put(key, bytes).status());
-  if (!calibration.IsZero()) {
-    const std::string calibration_key = ctx.output_prefix() + "marker_calibration.txt";
-    RETURN_IF_ERROR(ctx.store->Put(calibration_key, calibration.ToText()).status());
-    result.outputs["marker_calibration"] = calibration_key;
-  }
+  RETURN_IF_ERROR(PutMarkerCalibration(ctx, *calibration, &result));
   const regress::TrainingReport& r = regressor->report();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

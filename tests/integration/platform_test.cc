@@ -164,6 +164,8 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
       client->Download(rtrack->job_id(), "regress/report.json", out.path() + "/rr.json").ok());
   auto rreport = nlohmann::json::parse(ReadFileOrDie(out.path() + "/rr.json"));
   ASSERT_TRUE(rreport["marker_calibration"]["applied"].get<bool>()) << rreport.dump();
+  // The same table the refine stage's gap solves used, not a second calibration.
+  EXPECT_EQ(rreport["marker_calibration"].value("from", ""), "refine") << rreport.dump();
   ASSERT_TRUE(
       client->Download(rtrack->job_id(), "solve/report.json", out.path() + "/rs.json").ok());
   auto rsolve = nlohmann::json::parse(ReadFileOrDie(out.path() + "/rs.json"));
