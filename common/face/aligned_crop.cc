@@ -2,6 +2,8 @@
 #include "common/face/aligned_crop.h"
 
 #include <algorithm>
+#include <cmath>
+#include <vector>
 #include <exception>
 
 #include "absl/strings/str_cat.h"
@@ -62,6 +64,44 @@ absl::StatusOr<AlignedCrop> MakeAlignedCrop(const cv::Mat& image, const Landmark
     return absl::InternalError(absl::StrCat("aligned crop: OpenCV: ", e.what()));
   }
   return out;
+}
+
+Landmarks2d LandmarksInCrop(const Landmarks2d& image_px, const Similarity2d& image_from_crop) {
+  const Similarity2d crop_from_image = Invert(image_from_crop);
+  Landmarks2d out;
+  for (int k = 0; k < kNumLandmarks; ++k) {
+    out[k] = crop_from_image.leftCols<2>() * image_px[k] + crop_from_image.col(2);
+  }
+  return out;
+}
+
+cv::Mat EyesMouthMask(const Landmarks2d& crop_px, int size_px, double grow_iod) {
+  cv::Mat mask = cv::Mat::zeros(size_px, size_px, CV_8UC1);
+  for (const Eigen::Vector2d& p : crop_px) {
+    if (!p.allFinite()) return mask;
+  }
+  // Polygon vertices in 1/16 px (cv::fillPoly's shift), pixel centres at integers.
+  constexpr int kShift = 4;
+  auto polygon = [&](int first, int last) {
+    std::vector<cv::Point> pts;
+    for (int k = first; k <= last; ++k) {
+      pts.emplace_back(static_cast<int>(std::lround(crop_px[k].x() * (1 << kShift))),
+                       static_cast<int>(std::lround(crop_px[k].y() * (1 << kShift))));
+    }
+    return pts;
+  };
+  const std::vector<std::vector<cv::Point>> parts = {polygon(36, 41), polygon(42, 47),
+                                                     polygon(48, 59)};
+  cv::fillPoly(mask, parts, cv::Scalar(255), cv::LINE_8, kShift);
+  const Eigen::Vector2d left = (crop_px[36] + crop_px[39]) / 2;
+  const Eigen::Vector2d right = (crop_px[42] + crop_px[45]) / 2;
+  const int grow = static_cast<int>(std::lround(grow_iod * (right - left).norm()));
+  if (grow > 0) {
+    const cv::Mat kernel =
+        cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * grow + 1, 2 * grow + 1));
+    cv::dilate(mask, mask, kernel);
+  }
+  return mask;
 }
 
 double LaplacianVariance(const cv::Mat& gray) {

@@ -36,6 +36,17 @@ absl::StatusOr<AlignedCrop> MakeAlignedCrop(const cv::Mat& image, const Landmark
                                             const FaceTemplate& face_template,
                                             const CropOptions& options = {});
 
+// Image-pixel landmarks -> the crop's pixels (the inverse of image_from_crop).
+Landmarks2d LandmarksInCrop(const Landmarks2d& image_px, const Similarity2d& image_from_crop);
+
+// The eyes and the mouth of one crop (DeepFaceLab's "eyes and mouth priority" region, where
+// a face's expression shows): the filled 68-point eye contours (36-41, 42-47) and outer lip
+// contour (48-59), grown by grow_iod x the inter-ocular distance (a blink or an open mouth
+// stays inside: the lip contour encloses the opening). 8-bit, 255 inside, size_px square;
+// landmarks in the crop's pixels. A degenerate input (non-finite points) gives an empty
+// (all-zero) mask.
+cv::Mat EyesMouthMask(const Landmarks2d& crop_px, int size_px, double grow_iod = 0.15);
+
 // Variance of the Laplacian of an 8-bit gray image: the sharpness score.
 double LaplacianVariance(const cv::Mat& gray);
 

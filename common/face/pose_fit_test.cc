@@ -3,6 +3,7 @@
 #include "common/face/pose_fit.h"
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "common/face/aligned_crop.h"
@@ -219,6 +220,42 @@ TEST(AlignedCropTest, ImageFromCropMapsBackToTheSource) {
   const absl::StatusOr<AlignedCrop> bad = MakeAlignedCrop(img, lm, t, CropOptions{100, 1.5});
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(bad.status().message(), testing::HasSubstr("not one of 64, 128, 256, 384"));
+}
+
+TEST(EyesMouthMaskTest, CoversTheEyesAndMouthOnly) {
+  const FaceTemplate t = StandInFaceTemplate();
+  std::mt19937_64 rng(5);
+  const Landmarks2d lm = ProjectWeak(t, 0, 10, 5, 0.0, rng);
+  cv::Mat img(480, 640, CV_8UC3, cv::Scalar(0, 0, 0));
+  absl::StatusOr<AlignedCrop> c = MakeAlignedCrop(img, lm, t, CropOptions{128, 1.5});
+  ASSERT_TRUE(c.ok()) << c.status();
+  const Landmarks2d in_crop = LandmarksInCrop(lm, c->image_from_crop);
+  // LandmarksInCrop inverts image_from_crop.
+  EXPECT_LT((Apply(c->image_from_crop, in_crop[30]) - lm[30]).norm(), 1e-9);
+  auto at = [](const cv::Mat& m, const Eigen::Vector2d& p) {
+    return m.at<uint8_t>(cvRound(p.y()), cvRound(p.x()));
+  };
+  const cv::Mat mask = EyesMouthMask(in_crop, 128);
+  ASSERT_EQ(mask.type(), CV_8UC1);
+  ASSERT_EQ(mask.cols, 128);
+  const Eigen::Vector2d left_eye = (in_crop[36] + in_crop[39]) / 2;
+  const Eigen::Vector2d right_eye = (in_crop[42] + in_crop[45]) / 2;
+  const Eigen::Vector2d mouth = (in_crop[48] + in_crop[54]) / 2;
+  EXPECT_EQ(at(mask, left_eye), 255);
+  EXPECT_EQ(at(mask, right_eye), 255);
+  EXPECT_EQ(at(mask, mouth), 255);
+  EXPECT_EQ(at(mask, in_crop[30]), 0) << "nose tip";
+  EXPECT_EQ(at(mask, in_crop[8]), 0) << "chin";
+  EXPECT_EQ(at(mask, in_crop[0]), 0) << "jaw line";
+  // A few % of the crop, and growing the region covers more.
+  const double fraction = cv::countNonZero(mask) / (128.0 * 128.0);
+  EXPECT_GT(fraction, 0.02);
+  EXPECT_LT(fraction, 0.25);
+  EXPECT_GT(cv::countNonZero(EyesMouthMask(in_crop, 128, 0.4)), cv::countNonZero(mask));
+  EXPECT_LT(cv::countNonZero(EyesMouthMask(in_crop, 128, 0.0)), cv::countNonZero(mask));
+  Landmarks2d bad = in_crop;
+  bad[50].x() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(cv::countNonZero(EyesMouthMask(bad, 128)), 0);
 }
 
 TEST(NormalizeImageTest, ConvertsSixteenBitAndGray) {
