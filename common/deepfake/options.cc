@@ -97,7 +97,8 @@ absl::Status ModelOptions::Validate() const {
 
 absl::Status LossOptions::Validate() const {
   if (recon_l1_weight < 0 || recon_dssim_weight < 0 || image_gan_weight < 0 ||
-      latent_gan_weight < 0 || outside_mask_weight < 0 || outside_mask_weight > 1) {
+      latent_gan_weight < 0 || outside_mask_weight < 0 || outside_mask_weight > 1 ||
+      !(priority_weight >= 0)) {
     return Invalid("loss weights must be >= 0 (outside_mask_weight in [0, 1])");
   }
   if (recon_l1_weight + recon_dssim_weight <= 0) {

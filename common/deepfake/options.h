@@ -64,6 +64,11 @@ struct LossOptions {
   GanNorm gan_norm = GanNorm::kL1;
   // Weight of pixels outside the mask in the reconstruction, when masks are given.
   double outside_mask_weight = 0.0;
+  // Eyes-and-mouth priority (DeepFaceLab's eyes_mouth_prio), when priority maps are given:
+  // this weight x the mean L1 inside the priority region is added to each side's
+  // reconstruction. The region is a few % of the crop, so without it the autoencoder spends
+  // its capacity on skin and hair and reproduces one average mouth (README.md "Priority").
+  double priority_weight = 0.0;
 
   absl::Status Validate() const;
 };

@@ -63,7 +63,7 @@ struct Trainer::Impl {
         gen(at::detail::createCPUGenerator(o.seed * 2654435761ULL + 12345)) {}
 
   torch::Tensor Recon(const torch::Tensor& pred, const torch::Tensor& target,
-                      const torch::Tensor& mask) const {
+                      const torch::Tensor& mask, const torch::Tensor& priority) const {
     const LossOptions& l = options.loss;
     torch::Tensor loss = MaskedL1(pred, target, mask, l.outside_mask_weight);
     if (l.recon_l1_weight != 1.0) loss = loss * l.recon_l1_weight;
@@ -71,7 +71,29 @@ struct Trainer::Impl {
       loss = loss + l.recon_dssim_weight *
                         MaskedDssim(pred, target, mask, l.outside_mask_weight, l.dssim_window);
     }
+    if (priority.defined() && l.priority_weight > 0) {
+      loss = loss + l.priority_weight * MaskedL1(pred, target, priority, 0.0);
+    }
     return loss;
+  }
+
+  struct AugmentedWithPriority : Augmented {
+    torch::Tensor priority;  // target-aligned, or undefined
+  };
+  // Augment() with the priority maps carried as a second mask channel, so they take the
+  // same random transform as the target (and the same generator draws as without them).
+  AugmentedWithPriority AugmentBoth(const torch::Tensor& x, const torch::Tensor& mask,
+                                    const torch::Tensor& priority, const AugmentOptions& o) {
+    AugmentedWithPriority out;
+    if (!priority.defined()) {
+      static_cast<Augmented&>(out) = Augment(x, mask, o, gen);
+      return out;
+    }
+    const torch::Tensor first = mask.defined() ? mask : torch::ones_like(priority);
+    static_cast<Augmented&>(out) = Augment(x, torch::cat({first, priority}, 1), o, gen);
+    out.priority = out.mask.narrow(1, 1, 1);
+    out.mask = mask.defined() ? out.mask.narrow(1, 0, 1) : torch::Tensor();
+    return out;
   }
 
   TrainLosses StepOrThrow(const CancelToken* cancel);
@@ -83,6 +105,7 @@ struct Trainer::Impl {
   torch::optim::Adam opt_ae, opt_gi, opt_gl;
   at::Generator gen;  // batch sampling + augmentation
   torch::Tensor data_a, data_b, mask_a, mask_b;  // uint8; masks may be undefined
+  torch::Tensor priority_a, priority_b;           // uint8 or undefined
   int64_t step = 0;
 };
 
@@ -97,8 +120,11 @@ TrainLosses Trainer::Impl::StepOrThrow(const CancelToken* cancel) {
   torch::Tensor ma, mb;
   if (mask_a.defined()) ma = mask_a.index_select(0, ia).to(torch::kFloat).div_(255);
   if (mask_b.defined()) mb = mask_b.index_select(0, ib).to(torch::kFloat).div_(255);
-  const Augmented aug_a = Augment(a, ma, options.augment_a, gen);
-  const Augmented aug_b = Augment(b, mb, options.augment_b, gen);
+  torch::Tensor pa, pb;
+  if (priority_a.defined()) pa = priority_a.index_select(0, ia).to(torch::kFloat).div_(255);
+  if (priority_b.defined()) pb = priority_b.index_select(0, ib).to(torch::kFloat).div_(255);
+  const AugmentedWithPriority aug_a = AugmentBoth(a, ma, pa, options.augment_a);
+  const AugmentedWithPriority aug_b = AugmentBoth(b, mb, pb, options.augment_b);
 
   // One encoder call for both sides (no batch statistics anywhere, so this is exact).
   const torch::Tensor z = nets.encoder->forward(torch::cat({aug_a.input, aug_b.input}), stop);
@@ -106,8 +132,8 @@ TrainLosses Trainer::Impl::StepOrThrow(const CancelToken* cancel) {
   const torch::Tensor ra = nets.decoder_a->forward(za, stop);
   const torch::Tensor rb = nets.decoder_b->forward(zb, stop);
   TrainLosses out;
-  const torch::Tensor recon_a = Recon(ra, aug_a.target, aug_a.mask);
-  const torch::Tensor recon_b = Recon(rb, aug_b.target, aug_b.mask);
+  const torch::Tensor recon_a = Recon(ra, aug_a.target, aug_a.mask, aug_a.priority);
+  const torch::Tensor recon_b = Recon(rb, aug_b.target, aug_b.mask, aug_b.priority);
   torch::Tensor loss = recon_a + recon_b;
   const bool gan = step >= l.gan_warmup_steps;
   const torch::Tensor fake = Masked(ra, aug_a.mask), real = Masked(aug_a.target, aug_a.mask);
@@ -186,12 +212,18 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& opt
         "masks must be absent or one per image: ", data.mask_a.size(), " masks for ",
         data.a.size(), " A images, ", data.mask_b.size(), " for ", data.b.size(), " B"));
   }
+  if ((!data.priority_a.empty() && data.priority_a.size() != data.a.size()) ||
+      (!data.priority_b.empty() && data.priority_b.size() != data.b.size())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "priority maps must be absent or one per image: ", data.priority_a.size(), " for ",
+        data.a.size(), " A images, ", data.priority_b.size(), " for ", data.b.size(), " B"));
+  }
   if (storage.store != nullptr && storage.checkpoint_key.empty()) {
     return absl::InvalidArgumentError("TrainerStorage has a store but no checkpoint_key");
   }
   const int res = options.model.resolution;
   std::unique_ptr<Impl> impl;
-  torch::Tensor ta, tb, tma, tmb;
+  torch::Tensor ta, tb, tma, tmb, tpa, tpb;
   ASSIGN_OR_RETURN(ta, ImagesToTensor(data.a, res, "a"));
   ASSIGN_OR_RETURN(tb, ImagesToTensor(data.b, res, "b"));
   if (!data.mask_a.empty()) {
@@ -199,6 +231,12 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& opt
   }
   if (!data.mask_b.empty()) {
     ASSIGN_OR_RETURN(tmb, MasksToTensor(data.mask_b, res, "mask_b"));
+  }
+  if (!data.priority_a.empty()) {
+    ASSIGN_OR_RETURN(tpa, MasksToTensor(data.priority_a, res, "priority_a"));
+  }
+  if (!data.priority_b.empty()) {
+    ASSIGN_OR_RETURN(tpb, MasksToTensor(data.priority_b, res, "priority_b"));
   }
   RETURN_IF_ERROR(TorchCall("building the deepfake networks", [&] {
     SetTorchThreads(options.num_threads);
@@ -210,6 +248,8 @@ absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainOptions& opt
   impl->data_b = tb;
   impl->mask_a = tma;
   impl->mask_b = tmb;
+  impl->priority_a = tpa;
+  impl->priority_b = tpb;
   return std::unique_ptr<Trainer>(new Trainer(std::move(impl)));
 }
 

@@ -26,6 +26,10 @@ struct TrainingData {
   std::vector<cv::Mat> b;       // I_B: synthetic renders
   std::vector<cv::Mat> mask_a;  // empty, or one 8-bit mask per a (non-zero = face region)
   std::vector<cv::Mat> mask_b;  // empty, or one per b
+  // Priority regions (eyes and mouth, face::EyesMouthMask): empty, or one 8-bit map per
+  // image (non-zero = priority); their mean L1 is added with LossOptions::priority_weight.
+  std::vector<cv::Mat> priority_a;
+  std::vector<cv::Mat> priority_b;
 };
 
 // Decodes encoded images (PNG/JPEG/... bytes, e.g. object-store values) into TrainingData.

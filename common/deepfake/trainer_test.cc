@@ -271,6 +271,58 @@ TEST(TrainerTest, BadInputIsRejectedWithReasons) {
   EXPECT_THAT(s.message(), HasSubstr("checkpoint resolution 48"));
 }
 
+// A priority map per image: a box in the lower middle of the crop (where a toy mouth is).
+std::vector<cv::Mat> BoxPriority(size_t n, int res) {
+  std::vector<cv::Mat> out;
+  for (size_t i = 0; i < n; ++i) {
+    cv::Mat m = cv::Mat::zeros(res, res, CV_8UC1);
+    m(cv::Rect(res / 4, res / 2, res / 2, res / 4)).setTo(255);
+    out.push_back(m);
+  }
+  return out;
+}
+
+TEST(TrainerTest, PriorityTermIsAddedWithItsWeight) {
+  // Same seed, data and draws: the first step's reconstruction differs only by the priority
+  // term, which is linear in its weight (0, 1, 2).
+  TrainingData d = ToyData(6, 32, true);
+  d.priority_a = BoxPriority(d.a.size(), 32);
+  d.priority_b = BoxPriority(d.b.size(), 32);
+  std::vector<TrainLosses> first;
+  for (double w : {0.0, 1.0, 2.0}) {
+    TrainOptions o = SmallOptions();
+    o.loss.priority_weight = w;
+    auto t = Trainer::Create(o, d);
+    ASSERT_TRUE(t.ok()) << t.status();
+    const std::vector<TrainLosses> l = Steps(**t, 1);
+    ASSERT_EQ(l.size(), 1u);
+    first.push_back(l[0]);
+  }
+  for (auto side : {&TrainLosses::recon_a, &TrainLosses::recon_b}) {
+    const double d1 = first[1].*side - first[0].*side;
+    const double d2 = first[2].*side - first[0].*side;
+    EXPECT_GT(d1, 1e-4);
+    EXPECT_NEAR(d2, 2 * d1, 1e-4 + 1e-3 * d1);
+  }
+  // Without maps the weight changes nothing.
+  TrainingData plain = ToyData(6, 32, true);
+  TrainOptions o = SmallOptions();
+  o.loss.priority_weight = 2.0;
+  auto t = Trainer::Create(o, plain);
+  ASSERT_TRUE(t.ok());
+  const std::vector<TrainLosses> l = Steps(**t, 1);
+  ASSERT_EQ(l.size(), 1u);
+  EXPECT_NEAR(l[0].recon_a, first[0].recon_a, 1e-6);
+
+  TrainingData short_maps = d;
+  short_maps.priority_b.pop_back();
+  auto bad = Trainer::Create(o, short_maps);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad.status().message(), HasSubstr("priority maps must be absent or one per image"));
+  o.loss.priority_weight = -1;
+  EXPECT_EQ(Trainer::Create(o, d).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(TrainerTest, DecodesImageBlobs) {
   std::vector<uchar> png;
   cv::imencode(".png", DrawToyFace({}, 40, ToyStyle::kA), png);
