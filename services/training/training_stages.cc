@@ -18,20 +18,49 @@
 namespace avatar {
 namespace {
 
+// One side of the training data: images and their eyes-and-mouth priority maps.
+struct Side {
+  std::vector<cv::Mat> images;
+  std::vector<cv::Mat> priority;
+};
+
+// A crop (any size) and its landmarks in the source image: the crop resized to the training
+// resolution, and its priority map at the crop's own size (the trainer resizes it).
+void AddCrop(const cv::Mat& crop, const face::Landmarks2d& image_px,
+             const face::Similarity2d& image_from_crop, int resolution, Side* side) {
+  side->priority.push_back(
+      face::EyesMouthMask(face::LandmarksInCrop(image_px, image_from_crop), crop.cols));
+  cv::Mat img = crop;
+  if (img.cols != resolution || img.rows != resolution) {
+    cv::resize(crop, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
+  }
+  side->images.push_back(img);
+}
+
 // A: the curated real crops (already similarity-aligned by their landmarks).
-absl::StatusOr<std::vector<cv::Mat>> LoadRealCrops(ObjectStore* store, const std::string& key,
-                                                   int resolution) {
+absl::StatusOr<Side> LoadRealCrops(ObjectStore* store, const std::string& key, int resolution) {
   ASSIGN_OR_RETURN(std::string text, store->Get(key));
   nlohmann::json dataset = nlohmann::json::parse(text, nullptr, false);
   if (dataset.is_discarded() || !dataset.contains("items")) {
     return absl::DataLossError(absl::StrCat("curated dataset ", key, " is not valid JSON"));
   }
-  std::vector<cv::Mat> out;
+  Side out;
   for (const auto& item : dataset["items"]) {
     const std::string crop_key = item.value("crop_key", "");
     ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, crop_key));
-    cv::resize(img, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
-    out.push_back(img);
+    const auto& t = item.value("image_from_crop", nlohmann::json::array());
+    const auto& lm = item.value("landmarks", nlohmann::json::array());
+    if (t.size() != 6 || lm.size() != face::kNumLandmarks) {
+      return absl::DataLossError(absl::StrCat("curated item ", crop_key,
+                                              " lacks image_from_crop or 68 landmarks"));
+    }
+    face::Similarity2d image_from_crop;
+    for (int i = 0; i < 6; ++i) image_from_crop(i / 3, i % 3) = t[i].get<double>();
+    face::Landmarks2d image_px;
+    for (int i = 0; i < face::kNumLandmarks; ++i) {
+      image_px[i] = {lm[i][0].get<double>(), lm[i][1].get<double>()};
+    }
+    AddCrop(img, image_px, image_from_crop, resolution, &out);
   }
   return out;
 }
@@ -43,12 +72,11 @@ struct SyntheticImage {
   int index = 0;
   const std::vector<render::ProjectedLandmark>* landmarks = nullptr;
 };
-absl::StatusOr<std::vector<cv::Mat>> LoadAligned(ObjectStore* store,
-                                                 const std::vector<SyntheticImage>& images,
-                                                 int resolution) {
+absl::StatusOr<Side> LoadAligned(ObjectStore* store, const std::vector<SyntheticImage>& images,
+                                 int resolution) {
   // The template the analyze stage aligned the real crops to.
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
-  std::vector<cv::Mat> out;
+  Side out;
   face::CropOptions crop;
   crop.size_px = resolution;
   for (const SyntheticImage& s : images) {
@@ -60,14 +88,13 @@ absl::StatusOr<std::vector<cv::Mat>> LoadAligned(ObjectStore* store,
     for (int i = 0; i < face::kNumLandmarks; ++i) lm[i] = (*s.landmarks)[i].pixel.cast<double>();
     auto aligned = face::MakeAlignedCrop(img, lm, tmpl, crop);
     if (!aligned.ok()) return Annotate(aligned.status(), absl::StrCat("synthetic sample ", s.index));
-    out.push_back(aligned->image);
+    AddCrop(aligned->image, lm, aligned->image_from_crop, resolution, &out);
   }
   return out;
 }
 
 // B of an avatar job: the turntable renders.
-absl::StatusOr<std::vector<cv::Mat>> LoadRenders(ObjectStore* store, const std::string& prefix,
-                                                 int resolution) {
+absl::StatusOr<Side> LoadRenders(ObjectStore* store, const std::string& prefix, int resolution) {
   ASSIGN_OR_RETURN(render::TurntableDataset ds, render::ReadTurntableManifest(store, prefix));
   std::vector<SyntheticImage> images;
   for (const auto& s : ds.samples) images.push_back({s.color_key, s.index, &s.landmarks});
@@ -75,8 +102,8 @@ absl::StatusOr<std::vector<cv::Mat>> LoadRenders(ObjectStore* store, const std::
 }
 
 // B of a motion job: the random rig set's segmentation images (T_seg).
-absl::StatusOr<std::vector<cv::Mat>> LoadSegmentations(ObjectStore* store,
-                                                       const std::string& prefix, int resolution) {
+absl::StatusOr<Side> LoadSegmentations(ObjectStore* store, const std::string& prefix,
+                                       int resolution) {
   ASSIGN_OR_RETURN(motion::SegSetDataset ds, motion::ReadSegSetManifest(store, prefix));
   std::vector<SyntheticImage> images;
   for (const auto& s : ds.samples) images.push_back({s.segmentation_key, s.params.index, &s.landmarks});
@@ -84,11 +111,13 @@ absl::StatusOr<std::vector<cv::Mat>> LoadSegmentations(ObjectStore* store,
 }
 
 // A of a motion job: every usable frame's aligned crop.
-absl::StatusOr<std::vector<cv::Mat>> LoadFrameCrops(ObjectStore* store, const std::string& key,
-                                                    int resolution) {
+absl::StatusOr<Side> LoadFrameCrops(ObjectStore* store, const std::string& key, int resolution) {
   ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(store, key));
-  ASSIGN_OR_RETURN(std::vector<cv::Mat> out, ReadFrameCrops(store, set));
-  for (cv::Mat& img : out) cv::resize(img, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
+  ASSIGN_OR_RETURN(std::vector<cv::Mat> crops, ReadFrameCrops(store, set));
+  Side out;
+  for (size_t i = 0; i < crops.size(); ++i) {
+    AddCrop(crops[i], set.frames[i].landmarks, set.frames[i].image_from_crop, resolution, &out);
+  }
   return out;
 }
 
@@ -104,29 +133,38 @@ absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
     return skipped;
   }
   const v1::AvatarOptions& ao = ctx.request->avatar_options();
-  deepfake::TrainOptions topts;
+  deepfake::TrainOptions topts = options.base;
   topts.model.resolution = ao.train_resolution() > 0 ? ao.train_resolution() : options.default_resolution;
   topts.max_steps = ao.train_steps() > 0 ? ao.train_steps() : options.default_steps;
   if (motion && ctx.request->motion_options().train_steps() > 0) {
     topts.max_steps = ctx.request->motion_options().train_steps();
   }
+  if (motion) topts.loss.priority_weight = options.motion_priority_weight;
   topts.max_wall_s = options.max_wall_s;
   topts.checkpoint_every = options.checkpoint_every;
   topts.preview_every = options.preview_every;
   RETURN_IF_ERROR(topts.Validate());
 
-  deepfake::TrainingData data;
+  Side a, b;
+  const int res = topts.model.resolution;
   if (motion) {
     // Segmentation deepfake (METHOD.md §4.1): real frames <-> T_seg renders of the rig.
     ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
     ASSIGN_OR_RETURN(std::string segset_prefix, ctx.Input("synth-dataset.dataset"));
-    ASSIGN_OR_RETURN(data.a, LoadFrameCrops(ctx.store, frames_key, topts.model.resolution));
-    ASSIGN_OR_RETURN(data.b, LoadSegmentations(ctx.store, segset_prefix, topts.model.resolution));
+    ASSIGN_OR_RETURN(a, LoadFrameCrops(ctx.store, frames_key, res));
+    ASSIGN_OR_RETURN(b, LoadSegmentations(ctx.store, segset_prefix, res));
   } else {
     ASSIGN_OR_RETURN(std::string curated_key, ctx.Input("curate.dataset"));
     ASSIGN_OR_RETURN(std::string turntable_prefix, ctx.Input("turntable.dataset"));
-    ASSIGN_OR_RETURN(data.a, LoadRealCrops(ctx.store, curated_key, topts.model.resolution));
-    ASSIGN_OR_RETURN(data.b, LoadRenders(ctx.store, turntable_prefix, topts.model.resolution));
+    ASSIGN_OR_RETURN(a, LoadRealCrops(ctx.store, curated_key, res));
+    ASSIGN_OR_RETURN(b, LoadRenders(ctx.store, turntable_prefix, res));
+  }
+  deepfake::TrainingData data;
+  data.a = std::move(a.images);
+  data.b = std::move(b.images);
+  if (topts.loss.priority_weight > 0) {
+    data.priority_a = std::move(a.priority);
+    data.priority_b = std::move(b.priority);
   }
   if (data.a.empty() || data.b.empty()) {
     return absl::FailedPreconditionError(absl::StrCat("train needs real crops and renders; got ",
@@ -145,7 +183,7 @@ absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
   deepfake::RunCallbacks cb;
   cb.on_step = [&](const deepfake::TrainProgress& p) {
     ctx.Report(static_cast<double>(p.step) / std::max<int64_t>(1, p.max_steps),
-               absl::StrFormat("step %d/%d  L1 A %.4f B %.4f  %.2f it/s%s", p.step, p.max_steps,
+               absl::StrFormat("step %d/%d  loss A %.4f B %.4f  %.2f it/s%s", p.step, p.max_steps,
                                p.losses.recon_a, p.losses.recon_b, p.it_per_s,
                                resumed ? " (resumed)" : ""),
                p.eta_s);
@@ -166,6 +204,27 @@ absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
   result.AddArtifact("train/model.pt", model_key, "application/octet-stream");
   result.AddArtifact("train/preview.png", preview_key, "image/png");
   return result;
+}
+
+absl::StatusOr<TrainingStageOptions> RetrainOptions(const RetrainSettings& s) {
+  const bool changes = s.learning_rate >= 0 || s.priority_weight >= 0 || s.dssim_weight >= 0 ||
+                       s.batch_size >= 0;
+  if (s.steps <= 0 && changes) {
+    return absl::InvalidArgumentError("the training settings need a step count > 0 to retrain");
+  }
+  TrainingStageOptions o;
+  o.default_steps = s.steps;
+  o.max_wall_s = 0;
+  if (s.learning_rate >= 0) o.base.learning_rate = s.learning_rate;
+  if (s.priority_weight >= 0) o.base.loss.priority_weight = o.motion_priority_weight = s.priority_weight;
+  if (s.dssim_weight >= 0) o.base.loss.recon_dssim_weight = s.dssim_weight;
+  if (s.batch_size >= 0) o.base.batch_size = s.batch_size;
+  if (s.steps > 0) {
+    deepfake::TrainOptions check = o.base;
+    check.max_steps = s.steps;
+    RETURN_IF_ERROR(check.Validate());
+  }
+  return o;
 }
 
 void RegisterTrainingStages(const TrainingStageOptions& options, StageRegistry* registry) {
