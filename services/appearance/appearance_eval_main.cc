@@ -1,21 +1,26 @@
 // appearance_eval: re-runs the texture and export stages of a finished CreateAvatar job with
 // other texture options and prints the held-out evaluation (ours vs the no-deepfake
 // baseline), so the texture settings can be compared on the same geometry, turntable, matches
-// and trained model. Reads <data_dir>/objects directly (stop the server first or use a copy);
+// and trained model; or first re-trains the deepfake with other training settings
+// (--retrain_steps). Reads <data_dir>/objects directly (stop the server first or use a copy);
 // writes only under tenants/<tenant>/jobs/<job>/eval-<tag>/.
 //
 //   appearance_eval --data_dir=DIR --job=job_... [--head_confidence_on_face=1]
 //                   [--texture_size=1024] [--face_views=20] [--tag=NAME]
+//                   [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
+//                    [--train_dssim_weight=W] [--train_batch_size=B]]
 #include <cstdio>
 #include <iostream>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/util/status_macros.h"
 #include "services/appearance/appearance_stages.h"
 #include "services/stage/stage_io.h"
+#include "services/training/training_stages.h"
 
 ABSL_FLAG(std::string, data_dir, "", "data dir of the server that ran the job");
 ABSL_FLAG(std::string, job, "", "a finished CreateAvatar job id");
@@ -25,6 +30,14 @@ ABSL_FLAG(double, head_confidence_on_face, -1, "override (see TextureCaptureOpti
 ABSL_FLAG(int, texture_size, 0, "override the texture size");
 ABSL_FLAG(int, face_views, 0, "override the number of deepfake views");
 ABSL_FLAG(double, max_radius_texels, 0, "override the gathering radius cap");
+ABSL_FLAG(int, retrain_steps, 0,
+          "> 0: first re-train the deepfake from scratch for this many steps (under "
+          "eval-<tag>/train/, no wall cap) and texture with it instead of the job's");
+ABSL_FLAG(double, train_learning_rate, -1, "with --retrain_steps: Adam learning rate");
+ABSL_FLAG(double, train_priority_weight, -1,
+          "with --retrain_steps: weight of the eyes-and-mouth priority L1");
+ABSL_FLAG(double, train_dssim_weight, -1, "with --retrain_steps: DSSIM weight of the reconstruction");
+ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
 
 namespace avatar {
 namespace {
@@ -49,6 +62,14 @@ absl::Status Run() {
     options.texture.gather.max_radius_texels = static_cast<float>(absl::GetFlag(FLAGS_max_radius_texels));
   }
 
+  RetrainSettings retrain;
+  retrain.steps = absl::GetFlag(FLAGS_retrain_steps);
+  retrain.learning_rate = absl::GetFlag(FLAGS_train_learning_rate);
+  retrain.priority_weight = absl::GetFlag(FLAGS_train_priority_weight);
+  retrain.dssim_weight = absl::GetFlag(FLAGS_train_dssim_weight);
+  retrain.batch_size = absl::GetFlag(FLAGS_train_batch_size);
+  ASSIGN_OR_RETURN(const TrainingStageOptions train_options, RetrainOptions(retrain));
+
   // The stage inputs as the coordinator passes them, from the storage layout.
   v1::StageRequest request;
   request.set_kind(v1::CREATE_AVATAR);
@@ -64,6 +85,14 @@ absl::Status Run() {
   ctx.progress = [](double f, const std::string& m, double) {
     std::fprintf(stderr, "\r%3.0f%% %-70.70s", 100 * f, m.c_str());
   };
+  if (retrain.steps > 0) {
+    request.set_output_prefix(out + "train/");
+    const absl::Time t0 = absl::Now();
+    ASSIGN_OR_RETURN(StageResult train, RunTrainStage(train_options, ctx));
+    std::fprintf(stderr, "\nretrained %s steps in %.0f s\n", train.outputs.at("steps").c_str(),
+                 absl::ToDoubleSeconds(absl::Now() - t0));
+    in["train.model"] = train.outputs.at("model");
+  }
   request.set_output_prefix(out + "texture/");
   ASSIGN_OR_RETURN(StageResult tex, RunTextureStage(options, ctx));
   for (const auto& [k, v] : tex.outputs) in["texture." + k] = v;

@@ -1,12 +1,19 @@
 // motion_rerun: re-runs the regressor's "regress" and "solve" stages of a finished
-// TrackMotion job (regressor solver) with other regressor options, on the job's own trained
+// TrackMotion job (regressor solver) with other regressor options (or, with --solver, the
+// solve of another solver on the same data), on the job's own trained
 // segmentation deepfake and synthetic set, so options can be compared without retraining
-// the deepfake (the expensive part). Prints the regress and solve reports; writes the
-// solve's performance JSON to --out (compare it with `motion_eval compare`).
+// the deepfake (the expensive part); or first retrains that deepfake with other training
+// options (--retrain_steps). Prints the regress and solve reports and writes the solve's
+// performance JSON to --out (compare it with `motion_eval compare`); with --probe_embeddings
+// it prints instead how much pose and expression a linear model reads from the deepfake's
+// latents of the synthetic set.
 //
-//   motion_rerun --data_dir=D --job=job_… [--tag=t] [--stage3_steps=N]
+//   motion_rerun --data_dir=D --job=job_… [--tag=t] [--solver=S] [--stage3_steps=N]
 //                [--stage1_steps=N] [--stage2_steps=N] [--real_landmark_weight=W]
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
+//                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
+//                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
+//                [--probe_embeddings]
 //                --out=performance.json
 #include <cstdio>
 #include <fstream>
@@ -18,10 +25,16 @@
 #include "absl/flags/parse.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "common/deepfake/model.h"
+#include "common/motion/segset_dataset.h"
 #include "common/objstore/fs_object_store.h"
+#include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_stages.h"
+#include "services/motion/regress_data.h"
 #include "services/stage/stage_io.h"
+#include "services/training/training_stages.h"
 
 ABSL_FLAG(std::string, data_dir, "", "the embedded server's data directory (required)");
 ABSL_FLAG(std::string, job, "", "a finished TrackMotion job with the regressor solver (required)");
@@ -37,19 +50,106 @@ ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised cr
 ABSL_FLAG(std::string, avatar_key, "",
           "store key of the avatar GLB the job tracked with (e.g. tenants/default/jobs/"
           "job_…/export/avatar.glb); empty: the template head");
+ABSL_FLAG(std::string, train_model, "",
+          "store key of a segmentation deepfake to use instead of the job's (e.g. an earlier "
+          "rerun's: tenants/default/jobs/job_…/rerun-<tag>/train/model.pt)");
+ABSL_FLAG(std::string, solver, "regressor",
+          "the solve to re-run: regressor (regress + solve), inverse-rendering or landmarks "
+          "(solve only)");
+ABSL_FLAG(bool, probe_embeddings, false,
+          "instead of re-running: print how much of each label a linear model reads from the "
+          "synthetic set's embeddings, single pass E(I) and the regressor's E(D_S(E(I))) "
+          "(held-out ridge R^2), after the retraining if any, and stop");
+ABSL_FLAG(int, retrain_steps, 0,
+          "> 0: first retrain the segmentation deepfake from scratch for this many steps (under "
+          "rerun-<tag>/train/, no wall cap) and use it instead of the job's");
+ABSL_FLAG(double, train_learning_rate, -1, "with --retrain_steps: Adam learning rate");
+ABSL_FLAG(double, train_dssim_weight, -1, "with --retrain_steps: DSSIM weight of the reconstruction");
+ABSL_FLAG(double, train_priority_weight, -1,
+          "with --retrain_steps: weight of the eyes-and-mouth priority L1");
+ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
 namespace avatar {
 namespace {
 
+// Held-out R^2 of a ridge regression y ~ x (standardised columns + bias; every 4th row held
+// out; the best of three ridge strengths on the held-out rows, so slightly optimistic).
+double RidgeR2(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
+  std::vector<int> train, test;
+  for (int i = 0; i < x.rows(); ++i) (i % 4 == 3 ? test : train).push_back(i);
+  Eigen::MatrixXd a(train.size(), x.cols() + 1), t(test.size(), x.cols() + 1);
+  Eigen::VectorXd ya(train.size()), yt(test.size());
+  for (size_t i = 0; i < train.size(); ++i) a.row(i) << x.row(train[i]), 1.0, ya(i) = y(train[i]);
+  for (size_t i = 0; i < test.size(); ++i) t.row(i) << x.row(test[i]), 1.0, yt(i) = y(test[i]);
+  const double var = (yt.array() - yt.mean()).square().mean();
+  if (var <= 0) return 0;
+  double best = -1e9;
+  for (double lambda : {10.0, 100.0, 1000.0}) {
+    Eigen::MatrixXd g = a.transpose() * a;
+    g.diagonal().array() += lambda;
+    const Eigen::VectorXd w = g.ldlt().solve(a.transpose() * ya);
+    best = std::max(best, 1 - (t * w - yt).array().square().mean() / var);
+  }
+  return best;
+}
+
+Eigen::MatrixXd Standardised(const regress::Embeddings& e) {
+  Eigen::MatrixXd x = e.cast<double>();
+  x.rowwise() -= x.colwise().mean();
+  const Eigen::RowVectorXd sd = (x.array().square().colwise().sum() / x.rows()).sqrt();
+  const double floor = 0.01 * sd.mean() + 1e-12;
+  for (int c = 0; c < x.cols(); ++c) x.col(c) /= std::max(sd(c), floor);
+  return x;
+}
+
+// How much pose and expression the deepfake's latent keeps: R^2 of the synthetic set's
+// labels from E(I) and from e = E(D_S(E(I))).
+absl::StatusOr<nlohmann::json> ProbeEmbeddings(ObjectStore* store,
+                                               const google::protobuf::Map<std::string, std::string>& in) {
+  ASSIGN_OR_RETURN(auto model, deepfake::DeepfakeModel::Load(*store, in.at("train.model")));
+  const std::string seg = in.count("refine.dataset") ? in.at("refine.dataset") : in.at("synth-dataset.dataset");
+  ASSIGN_OR_RETURN(motion::SegSetDataset ds, motion::ReadSegSetManifest(store, seg));
+  ASSIGN_OR_RETURN(auto aligned, AlignSegSet(store, ds, model->options().resolution));
+  std::vector<cv::Mat> crops;
+  Eigen::MatrixXd labels(aligned.size(), 3 + regress::kNumControls);
+  for (size_t i = 0; i < aligned.size(); ++i) {
+    crops.push_back(aligned[i].crop);
+    const regress::SyntheticExample& l = aligned[i].label;
+    labels.row(i) << l.pitch_deg, l.yaw_deg, l.roll_deg, l.weights.cast<double>().transpose();
+  }
+  ASSIGN_OR_RETURN(deepfake::Latents single, model->Encode(crops, 32));
+  ASSIGN_OR_RETURN(regress::Embeddings twice, SegmentationEmbeddings(*model, crops));
+  nlohmann::json out = {{"samples", aligned.size()}};
+  for (const auto& [name, e] : {std::pair<const char*, regress::Embeddings>{"E(I)", single},
+                                {"E(D_S(E(I)))", twice}}) {
+    const Eigen::MatrixXd x = Standardised(e);
+    double mean_weights = 0;
+    for (int j = 0; j < regress::kNumControls; ++j) mean_weights += RidgeR2(x, labels.col(3 + j));
+    out[name] = {{"pitch", RidgeR2(x, labels.col(0))},
+                 {"yaw", RidgeR2(x, labels.col(1))},
+                 {"roll", RidgeR2(x, labels.col(2))},
+                 {"jawOpen", RidgeR2(x, labels.col(3 + rig::kJawOpen))},
+                 {"mean_of_52_weights", mean_weights / regress::kNumControls}};
+  }
+  return out;
+}
+
 absl::Status Run() {
   const std::string data_dir = absl::GetFlag(FLAGS_data_dir);
   const std::string job = absl::GetFlag(FLAGS_job);
   const std::string out_path = absl::GetFlag(FLAGS_out);
-  if (data_dir.empty() || job.empty() || out_path.empty()) {
-    return absl::InvalidArgumentError("--data_dir, --job and --out are required");
+  if (data_dir.empty() || job.empty() || (out_path.empty() && !absl::GetFlag(FLAGS_probe_embeddings))) {
+    return absl::InvalidArgumentError("--data_dir, --job and --out (or --probe_embeddings) are required");
   }
+  RetrainSettings retrain;
+  retrain.steps = absl::GetFlag(FLAGS_retrain_steps);
+  retrain.learning_rate = absl::GetFlag(FLAGS_train_learning_rate);
+  retrain.priority_weight = absl::GetFlag(FLAGS_train_priority_weight);
+  retrain.dssim_weight = absl::GetFlag(FLAGS_train_dssim_weight);
+  retrain.batch_size = absl::GetFlag(FLAGS_train_batch_size);
+  ASSIGN_OR_RETURN(const TrainingStageOptions train_options, RetrainOptions(retrain));
   FsObjectStoreOptions fo;
   fo.root = data_dir + "/objects";
   ASSIGN_OR_RETURN(std::unique_ptr<ObjectStore> store, NewFsObjectStore(fo));
@@ -70,7 +170,11 @@ absl::Status Run() {
   // The stage inputs as the coordinator passes them, from the storage layout.
   v1::StageRequest request;
   request.set_kind(v1::TRACK_MOTION);
-  request.mutable_motion_options()->set_solver("regressor");
+  const std::string solver = absl::GetFlag(FLAGS_solver);
+  if (!SolverAvailable(solver)) {
+    return absl::InvalidArgumentError(absl::StrCat("--solver=", solver, " is not a solver"));
+  }
+  request.mutable_motion_options()->set_solver(solver);
   request.mutable_motion_options()->set_marker_calibration_renders(
       absl::GetFlag(FLAGS_marker_calibration_renders));
   auto& in = *request.mutable_inputs();
@@ -88,6 +192,11 @@ absl::Status Run() {
   in["analyze.analysis"] = jp + "analyze/analysis.json";
   in["synth-dataset.dataset"] = jp + "synth-dataset/dataset";
   in["train.model"] = jp + "train/model.pt";
+  if (const std::string model = absl::GetFlag(FLAGS_train_model); !model.empty()) {
+    if (retrain.steps > 0) return absl::InvalidArgumentError("--train_model and --retrain_steps exclude each other");
+    RETURN_IF_ERROR(store->Stat(model).status());
+    in["train.model"] = model;
+  }
   if (store->Stat(jp + "refine/dataset/manifest.json").ok()) in["refine.dataset"] = jp + "refine/dataset";
   StageContext ctx;
   ctx.request = &request;
@@ -95,20 +204,36 @@ absl::Status Run() {
   ctx.progress = [](double f, const std::string& m, double) {
     std::fprintf(stderr, "\r%3.0f%% %-70.70s", 100 * f, m.c_str());
   };
-  request.set_output_prefix(out + "regress/");
-  ASSIGN_OR_RETURN(StageResult regress, RunRegressStage(options, ctx));
-  in["regress.model"] = regress.outputs.at("model");
-  if (auto it = regress.outputs.find("marker_calibration"); it != regress.outputs.end()) {
-    in["regress.marker_calibration"] = it->second;
+  if (retrain.steps > 0) {
+    request.set_output_prefix(out + "train/");
+    const auto t0 = absl::Now();
+    ASSIGN_OR_RETURN(StageResult train, RunTrainStage(train_options, ctx));
+    std::fprintf(stderr, "\nretrained %s steps in %.0f s\n", train.outputs.at("steps").c_str(),
+                 absl::ToDoubleSeconds(absl::Now() - t0));
+    in["train.model"] = train.outputs.at("model");
+  }
+  if (absl::GetFlag(FLAGS_probe_embeddings)) {
+    ASSIGN_OR_RETURN(nlohmann::json probe, ProbeEmbeddings(store.get(), in));
+    std::cout << nlohmann::json({{"probe", probe}, {"model", in["train.model"]}}).dump(1) << "\n";
+    return absl::OkStatus();
+  }
+  nlohmann::json report;
+  if (solver == "regressor") {
+    request.set_output_prefix(out + "regress/");
+    ASSIGN_OR_RETURN(StageResult regress, RunRegressStage(options, ctx));
+    in["regress.model"] = regress.outputs.at("model");
+    if (auto it = regress.outputs.find("marker_calibration"); it != regress.outputs.end()) {
+      in["regress.marker_calibration"] = it->second;
+    }
+    ASSIGN_OR_RETURN(report["regress"], GetJson(store.get(), out + "regress/report.json"));
   }
   request.set_output_prefix(out + "solve/");
   ASSIGN_OR_RETURN(StageResult solve, RunSolveStage(options, ctx));
   std::fprintf(stderr, "\n");
   ASSIGN_OR_RETURN(std::string perf, store->Get(solve.outputs.at("performance")));
   std::ofstream(out_path, std::ios::binary) << perf;
-  ASSIGN_OR_RETURN(nlohmann::json rr, GetJson(store.get(), out + "regress/report.json"));
-  ASSIGN_OR_RETURN(nlohmann::json sr, GetJson(store.get(), out + "solve/report.json"));
-  std::cout << nlohmann::json({{"regress", rr}, {"solve", sr}}).dump(1) << "\n";
+  ASSIGN_OR_RETURN(report["solve"], GetJson(store.get(), out + "solve/report.json"));
+  std::cout << report.dump(1) << "\n";
   return absl::OkStatus();
 }
 
