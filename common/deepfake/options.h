@@ -66,7 +66,7 @@ struct LossOptions {
   double outside_mask_weight = 0.0;
   // Eyes-and-mouth priority (DeepFaceLab's eyes_mouth_prio), when priority maps are given:
   // this weight x the mean L1 inside the priority region is added to each side's
-  // reconstruction. The region is a few % of the crop, so without it the autoencoder spends
+  // reconstruction. The region is under a tenth of the crop, so without it the autoencoder spends
   // its capacity on skin and hair and reproduces one average mouth (README.md "Priority").
   double priority_weight = 0.0;
 

@@ -3,8 +3,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <vector>
 #include <exception>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "opencv2/imgproc.hpp"

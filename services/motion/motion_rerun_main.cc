@@ -74,23 +74,28 @@ ABSL_FLAG(int, marker_calibration_renders, 0,
 namespace avatar {
 namespace {
 
-// Held-out R^2 of a ridge regression y ~ x (standardised columns + bias; every 4th row held
-// out; the best of three ridge strengths on the held-out rows, so slightly optimistic).
-double RidgeR2(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
+// Held-out R^2 of ridge regressions of each column of y on x (standardised columns + bias;
+// every 4th row held out; per column the best of three ridge strengths on the held-out rows,
+// so slightly optimistic). One factorisation per strength serves every column.
+Eigen::VectorXd RidgeR2(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y) {
   std::vector<int> train, test;
   for (int i = 0; i < x.rows(); ++i) (i % 4 == 3 ? test : train).push_back(i);
   Eigen::MatrixXd a(train.size(), x.cols() + 1), t(test.size(), x.cols() + 1);
-  Eigen::VectorXd ya(train.size()), yt(test.size());
-  for (size_t i = 0; i < train.size(); ++i) a.row(i) << x.row(train[i]), 1.0, ya(i) = y(train[i]);
-  for (size_t i = 0; i < test.size(); ++i) t.row(i) << x.row(test[i]), 1.0, yt(i) = y(test[i]);
-  const double var = (yt.array() - yt.mean()).square().mean();
-  if (var <= 0) return 0;
-  double best = -1e9;
+  Eigen::MatrixXd ya(train.size(), y.cols()), yt(test.size(), y.cols());
+  for (size_t i = 0; i < train.size(); ++i) a.row(i) << x.row(train[i]), 1.0, ya.row(i) = y.row(train[i]);
+  for (size_t i = 0; i < test.size(); ++i) t.row(i) << x.row(test[i]), 1.0, yt.row(i) = y.row(test[i]);
+  const Eigen::RowVectorXd var =
+      (yt.rowwise() - yt.colwise().mean()).array().square().colwise().mean();
+  Eigen::VectorXd best = Eigen::VectorXd::Constant(y.cols(), -1e9);
+  const Eigen::MatrixXd gram = a.transpose() * a, rhs = a.transpose() * ya;
   for (double lambda : {10.0, 100.0, 1000.0}) {
-    Eigen::MatrixXd g = a.transpose() * a;
+    Eigen::MatrixXd g = gram;
     g.diagonal().array() += lambda;
-    const Eigen::VectorXd w = g.ldlt().solve(a.transpose() * ya);
-    best = std::max(best, 1 - (t * w - yt).array().square().mean() / var);
+    const Eigen::MatrixXd err = t * g.ldlt().solve(rhs) - yt;
+    for (int c = 0; c < y.cols(); ++c) {
+      const double r2 = var(c) > 0 ? 1 - err.col(c).squaredNorm() / err.rows() / var(c) : 0.0;
+      best(c) = std::max(best(c), r2);
+    }
   }
   return best;
 }
@@ -124,14 +129,12 @@ absl::StatusOr<nlohmann::json> ProbeEmbeddings(ObjectStore* store,
   nlohmann::json out = {{"samples", aligned.size()}};
   for (const auto& [name, e] : {std::pair<const char*, regress::Embeddings>{"E(I)", single},
                                 {"E(D_S(E(I)))", twice}}) {
-    const Eigen::MatrixXd x = Standardised(e);
-    double mean_weights = 0;
-    for (int j = 0; j < regress::kNumControls; ++j) mean_weights += RidgeR2(x, labels.col(3 + j));
-    out[name] = {{"pitch", RidgeR2(x, labels.col(0))},
-                 {"yaw", RidgeR2(x, labels.col(1))},
-                 {"roll", RidgeR2(x, labels.col(2))},
-                 {"jawOpen", RidgeR2(x, labels.col(3 + rig::kJawOpen))},
-                 {"mean_of_52_weights", mean_weights / regress::kNumControls}};
+    const Eigen::VectorXd r2 = RidgeR2(Standardised(e), labels);
+    out[name] = {{"pitch", r2(0)},
+                 {"yaw", r2(1)},
+                 {"roll", r2(2)},
+                 {"jawOpen", r2(3 + rig::kJawOpen)},
+                 {"mean_of_52_weights", r2.tail(regress::kNumControls).mean()}};
   }
   return out;
 }

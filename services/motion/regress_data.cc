@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "common/face/aligned_crop.h"
 #include "common/face/head_face_template.h"
 #include "common/face/pose_fit.h"
 #include "common/render/camera.h"
@@ -22,6 +23,18 @@ absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::Deepf
   ASSIGN_OR_RETURN(std::vector<cv::Mat> seg, model.DecodeB(first, batch_size));
   ASSIGN_OR_RETURN(deepfake::Latents second, model.Encode(seg, batch_size));
   return regress::Embeddings(second);
+}
+
+regress::NormalizedLandmarks CropLandmarks(const face::Landmarks2d& image_px,
+                                           const face::Similarity2d& image_from_crop,
+                                           int crop_px) {
+  const face::Landmarks2d c = face::LandmarksInCrop(image_px, image_from_crop);
+  regress::NormalizedLandmarks out;
+  for (int k = 0; k < regress::kNumLandmarks; ++k) {
+    out(k, 0) = static_cast<float>((c[k].x() + 0.5) / crop_px);
+    out(k, 1) = static_cast<float>((c[k].y() + 0.5) / crop_px);
+  }
+  return out;
 }
 
 Eigen::Matrix3d CropRotation(const face::Similarity2d& image_from_crop) {

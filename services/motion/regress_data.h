@@ -44,20 +44,9 @@ void CropPose(const Eigen::Matrix3d& cam_from_head, const face::Similarity2d& im
               double* pitch_deg, double* yaw_deg, double* roll_deg);
 
 // Image-pixel landmarks -> crop coordinates normalised to [0, 1] ((x + 0.5) / crop_px).
-template <typename Points>
-regress::NormalizedLandmarks CropLandmarks(const Points& image_px,
+regress::NormalizedLandmarks CropLandmarks(const face::Landmarks2d& image_px,
                                            const face::Similarity2d& image_from_crop,
-                                           int crop_px) {
-  const face::Similarity2d crop_from_image = face::Invert(image_from_crop);
-  regress::NormalizedLandmarks out;
-  for (int k = 0; k < regress::kNumLandmarks; ++k) {
-    const Eigen::Vector2d p(image_px[k][0], image_px[k][1]);
-    const Eigen::Vector2d c = crop_from_image.leftCols<2>() * p + crop_from_image.col(2);
-    out(k, 0) = static_cast<float>((c.x() + 0.5) / crop_px);
-    out(k, 1) = static_cast<float>((c.y() + 0.5) / crop_px);
-  }
-  return out;
-}
+                                           int crop_px);
 
 // A synthetic sample aligned exactly like the real crops (the similarity that takes its
 // projected landmarks onto the head face template, as the train stage aligns them), with

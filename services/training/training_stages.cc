@@ -18,8 +18,10 @@
 namespace avatar {
 namespace {
 
-// One side of the training data: images and their eyes-and-mouth priority maps.
+// One side of the training data: images and, when the loss uses them, their eyes-and-mouth
+// priority maps.
 struct Side {
+  bool with_priority = false;
   std::vector<cv::Mat> images;
   std::vector<cv::Mat> priority;
 };
@@ -28,8 +30,10 @@ struct Side {
 // resolution, and its priority map at the crop's own size (the trainer resizes it).
 void AddCrop(const cv::Mat& crop, const face::Landmarks2d& image_px,
              const face::Similarity2d& image_from_crop, int resolution, Side* side) {
-  side->priority.push_back(
-      face::EyesMouthMask(face::LandmarksInCrop(image_px, image_from_crop), crop.cols));
+  if (side->with_priority) {
+    side->priority.push_back(
+        face::EyesMouthMask(face::LandmarksInCrop(image_px, image_from_crop), crop.cols));
+  }
   cv::Mat img = crop;
   if (img.cols != resolution || img.rows != resolution) {
     cv::resize(crop, img, cv::Size(resolution, resolution), 0, 0, cv::INTER_AREA);
@@ -38,25 +42,30 @@ void AddCrop(const cv::Mat& crop, const face::Landmarks2d& image_px,
 }
 
 // A: the curated real crops (already similarity-aligned by their landmarks).
-absl::StatusOr<Side> LoadRealCrops(ObjectStore* store, const std::string& key, int resolution) {
+absl::StatusOr<Side> LoadRealCrops(ObjectStore* store, const std::string& key, int resolution,
+                                   bool priority) {
   ASSIGN_OR_RETURN(std::string text, store->Get(key));
   nlohmann::json dataset = nlohmann::json::parse(text, nullptr, false);
   if (dataset.is_discarded() || !dataset.contains("items")) {
     return absl::DataLossError(absl::StrCat("curated dataset ", key, " is not valid JSON"));
   }
-  Side out;
+  Side out{priority};
   for (const auto& item : dataset["items"]) {
     const std::string crop_key = item.value("crop_key", "");
     ASSIGN_OR_RETURN(cv::Mat img, GetImage(store, crop_key));
+    face::Similarity2d image_from_crop = face::Similarity2d::Zero();
+    face::Landmarks2d image_px{};
+    if (!priority) {
+      AddCrop(img, image_px, image_from_crop, resolution, &out);
+      continue;
+    }
     const auto& t = item.value("image_from_crop", nlohmann::json::array());
     const auto& lm = item.value("landmarks", nlohmann::json::array());
     if (t.size() != 6 || lm.size() != face::kNumLandmarks) {
       return absl::DataLossError(absl::StrCat("curated item ", crop_key,
                                               " lacks image_from_crop or 68 landmarks"));
     }
-    face::Similarity2d image_from_crop;
     for (int i = 0; i < 6; ++i) image_from_crop(i / 3, i % 3) = t[i].get<double>();
-    face::Landmarks2d image_px;
     for (int i = 0; i < face::kNumLandmarks; ++i) {
       image_px[i] = {lm[i][0].get<double>(), lm[i][1].get<double>()};
     }
@@ -73,10 +82,10 @@ struct SyntheticImage {
   const std::vector<render::ProjectedLandmark>* landmarks = nullptr;
 };
 absl::StatusOr<Side> LoadAligned(ObjectStore* store, const std::vector<SyntheticImage>& images,
-                                 int resolution) {
+                                 int resolution, bool priority) {
   // The template the analyze stage aligned the real crops to.
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
-  Side out;
+  Side out{priority};
   face::CropOptions crop;
   crop.size_px = resolution;
   for (const SyntheticImage& s : images) {
@@ -94,27 +103,29 @@ absl::StatusOr<Side> LoadAligned(ObjectStore* store, const std::vector<Synthetic
 }
 
 // B of an avatar job: the turntable renders.
-absl::StatusOr<Side> LoadRenders(ObjectStore* store, const std::string& prefix, int resolution) {
+absl::StatusOr<Side> LoadRenders(ObjectStore* store, const std::string& prefix, int resolution,
+                                 bool priority) {
   ASSIGN_OR_RETURN(render::TurntableDataset ds, render::ReadTurntableManifest(store, prefix));
   std::vector<SyntheticImage> images;
   for (const auto& s : ds.samples) images.push_back({s.color_key, s.index, &s.landmarks});
-  return LoadAligned(store, images, resolution);
+  return LoadAligned(store, images, resolution, priority);
 }
 
 // B of a motion job: the random rig set's segmentation images (T_seg).
 absl::StatusOr<Side> LoadSegmentations(ObjectStore* store, const std::string& prefix,
-                                       int resolution) {
+                                       int resolution, bool priority) {
   ASSIGN_OR_RETURN(motion::SegSetDataset ds, motion::ReadSegSetManifest(store, prefix));
   std::vector<SyntheticImage> images;
   for (const auto& s : ds.samples) images.push_back({s.segmentation_key, s.params.index, &s.landmarks});
-  return LoadAligned(store, images, resolution);
+  return LoadAligned(store, images, resolution, priority);
 }
 
 // A of a motion job: every usable frame's aligned crop.
-absl::StatusOr<Side> LoadFrameCrops(ObjectStore* store, const std::string& key, int resolution) {
+absl::StatusOr<Side> LoadFrameCrops(ObjectStore* store, const std::string& key, int resolution,
+                                    bool priority) {
   ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(store, key));
   ASSIGN_OR_RETURN(std::vector<cv::Mat> crops, ReadFrameCrops(store, set));
-  Side out;
+  Side out{priority};
   for (size_t i = 0; i < crops.size(); ++i) {
     AddCrop(crops[i], set.frames[i].landmarks, set.frames[i].image_from_crop, resolution, &out);
   }
@@ -147,25 +158,24 @@ absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
 
   Side a, b;
   const int res = topts.model.resolution;
+  const bool priority = topts.loss.priority_weight > 0;
   if (motion) {
     // Segmentation deepfake (METHOD.md §4.1): real frames <-> T_seg renders of the rig.
     ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
     ASSIGN_OR_RETURN(std::string segset_prefix, ctx.Input("synth-dataset.dataset"));
-    ASSIGN_OR_RETURN(a, LoadFrameCrops(ctx.store, frames_key, res));
-    ASSIGN_OR_RETURN(b, LoadSegmentations(ctx.store, segset_prefix, res));
+    ASSIGN_OR_RETURN(a, LoadFrameCrops(ctx.store, frames_key, res, priority));
+    ASSIGN_OR_RETURN(b, LoadSegmentations(ctx.store, segset_prefix, res, priority));
   } else {
     ASSIGN_OR_RETURN(std::string curated_key, ctx.Input("curate.dataset"));
     ASSIGN_OR_RETURN(std::string turntable_prefix, ctx.Input("turntable.dataset"));
-    ASSIGN_OR_RETURN(a, LoadRealCrops(ctx.store, curated_key, res));
-    ASSIGN_OR_RETURN(b, LoadRenders(ctx.store, turntable_prefix, res));
+    ASSIGN_OR_RETURN(a, LoadRealCrops(ctx.store, curated_key, res, priority));
+    ASSIGN_OR_RETURN(b, LoadRenders(ctx.store, turntable_prefix, res, priority));
   }
   deepfake::TrainingData data;
   data.a = std::move(a.images);
   data.b = std::move(b.images);
-  if (topts.loss.priority_weight > 0) {
-    data.priority_a = std::move(a.priority);
-    data.priority_b = std::move(b.priority);
-  }
+  data.priority_a = std::move(a.priority);
+  data.priority_b = std::move(b.priority);
   if (data.a.empty() || data.b.empty()) {
     return absl::FailedPreconditionError(absl::StrCat("train needs real crops and renders; got ",
                                                       data.a.size(), " and ", data.b.size()));

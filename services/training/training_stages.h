@@ -14,9 +14,10 @@ struct TrainingStageOptions {
   // options (resolution, steps) override its resolution and budget.
   deepfake::TrainOptions base;
   // Eyes-and-mouth priority (LossOptions::priority_weight) of the TrackMotion segmentation
-  // deepfake, in place of base's there: it keeps the mouth in the regressor's embedding
-  // (docs/PERFORMANCE.md "What the regressor's embedding knows").
-  double motion_priority_weight = 3.0;
+  // deepfake, in place of base's there. Off: weight 3 keeps the mouth in the regressor's
+  // embedding but did not make the tracking better in every measured run (docs/PERFORMANCE.md
+  // "What the regressor's embedding knows").
+  double motion_priority_weight = 0.0;
   // Defaults when the job leaves them 0 (sized for a 2-core CPU; see docs/PERFORMANCE.md).
   int default_resolution = 64;
   int default_steps = 1000;
