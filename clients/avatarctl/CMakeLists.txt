@@ -4,7 +4,7 @@ add_executable(avatarctl
   main.cc cli_args.cc commands.cc progress.cc session.cc local_commands.cc)
 target_include_directories(avatarctl PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 target_link_libraries(avatarctl PRIVATE avatar_client avatar_server avatar_face avatar_render
-                      avatar_rig avatar_head avatar_gltf avatar_util absl::strings
+                      avatar_rig avatar_head avatar_gltf avatar_util avatar_torch_util absl::strings
                       absl::str_format absl::time protobuf::libprotobuf nlohmann_json::nlohmann_json)
 
 # CLI tests run the built binary as a subprocess against its embedded server.

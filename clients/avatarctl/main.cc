@@ -14,6 +14,7 @@
 #include "clients/avatarctl/local_commands.h"
 #include "clients/avatarctl/session.h"
 #include "common/util/allocator.h"
+#include "common/util/torch_cpu_cache.h"
 #include "common/util/status_macros.h"
 
 namespace avatar {
@@ -331,5 +332,8 @@ int main(int argc, char** argv) {
   // The embedded server streams uploads and artifacts through this process: the same heap
   // settings as avatard's defaults (common/util/allocator.h).
   avatar::ConfigureAllocator(avatar::AllocatorOptions()).IgnoreError();
+  // The embedded server trains and runs networks here: tensors come from the caching
+  // allocator, as in avatard (common/util/torch_cpu_cache.h).
+  avatar::InstallTorchCpuCache().IgnoreError();
   return avatar::Main(std::vector<std::string>(argv + 1, argv + argc));
 }

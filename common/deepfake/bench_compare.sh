@@ -1,7 +1,7 @@
 #!/bin/bash
 # Side-by-side training speed: the C++ Trainer (deepfake_bench) vs the identical model and
 # loop in Python PyTorch (bench_train.py, Debian python3-torch), same thread count,
-# alternating runs so machine-load drift hits both alike. Prints both rates and the ratio.
+# alternating runs so machine-load drift hits all alike. Prints the rates and the ratios.
 #   common/deepfake/bench_compare.sh [BUILD_DIR] [THREADS] [ROUNDS] [RESOLUTIONS...]
 # e.g. common/deepfake/bench_compare.sh /work/build-deepfake 2 3 64 128
 # Timed steps per run: STEPS (default 5) below 128 px, STEPS128 (default 2) from 128 px.
@@ -16,32 +16,42 @@ bench="$(find "$build" -name deepfake_bench -type f -perm -u+x | head -1)"
 [ -x "$bench" ] || { echo "deepfake_bench not found under $build (ninja deepfake_bench)"; exit 1; }
 export OMP_NUM_THREADS="$threads"
 
+# Columns: cpp = the product's trainer (caching tensor allocator, common/util/torch_cpu_cache.h);
+# cpp_nocache = the same with libtorch's default allocator (--torch_cpu_cache=0); python = the
+# reference as Debian ships it; python_tuned = the reference with glibc told never to mmap or
+# trim (MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=4 GiB), the closest a Python user gets
+# without writing an allocator.
+tuned=(env MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=4294967296)
+field() { echo "$1" | tr ' ' '\n' | awk -F= -v k="$2" '$1 == k {print $2}'; }
+med() { printf '%s\n' "$@" | sort -g | awk '{a[NR]=$1} END{print a[int((NR+1)/2)]}'; }
+ratio() { awk -v c="$1" -v p="$2" 'BEGIN{printf "%.3f", c/p}'; }
+
 for res in "${resolutions[@]}"; do
   steps="${STEPS:-5}"
   [ "$res" -ge 128 ] && steps="${STEPS128:-2}"
-  cpp=() py=() cppc=() pyc=()
+  common=(--resolution="$res" --batch=16 --steps="$steps" --repeats=1 --threads="$threads"
+          --warmup_steps=1)
+  cpp=() cppn=() py=() pyt=() cppc=() pyc=()
   for ((r = 0; r < rounds; r++)); do
-    cl=$("$bench" --mode=train --resolution="$res" --batch=16 --steps="$steps" --repeats=1 \
-        --threads="$threads" --warmup_steps=1 | grep '^cpp ')
-    pl=$(/usr/bin/python3 "$here/bench_train.py" --resolution="$res" --batch=16 --steps="$steps" \
-        --repeats=1 --threads="$threads" --warmup_steps=1)
-    field() { echo "$1" | tr ' ' '\n' | awk -F= -v k="$2" '$1 == k {print $2}'; }
-    c=$(field "$cl" median); p=$(field "$pl" median)
-    cc=$(field "$cl" it/cpu_s); pc=$(field "$pl" it/cpu_s)
-    cpp+=("$c"); py+=("$p"); cppc+=("$cc"); pyc+=("$pc")
-    echo "res=$res round=$r cpp_it/s=$c python_it/s=$p cpp_it/cpu_s=$cc python_it/cpu_s=$pc"
+    cl=$("$bench" --mode=train "${common[@]}" | grep '^cpp ')
+    nl=$("$bench" --mode=train "${common[@]}" --torch_cpu_cache=0 | grep '^cpp ')
+    pl=$(/usr/bin/python3 "$here/bench_train.py" "${common[@]}")
+    tl=$("${tuned[@]}" /usr/bin/python3 "$here/bench_train.py" "${common[@]}")
+    cpp+=("$(field "$cl" median)"); cppn+=("$(field "$nl" median)")
+    py+=("$(field "$pl" median)"); pyt+=("$(field "$tl" median)")
+    cppc+=("$(field "$cl" it/cpu_s)"); pyc+=("$(field "$pl" it/cpu_s)")
+    echo "res=$res round=$r cpp_it/s=${cpp[-1]} cpp_nocache_it/s=${cppn[-1]}" \
+         "python_it/s=${py[-1]} python_tuned_it/s=${pyt[-1]}" \
+         "cpp_it/cpu_s=${cppc[-1]} python_it/cpu_s=${pyc[-1]}"
   done
-  med() { printf '%s\n' "$@" | sort -g | awk '{a[NR]=$1} END{print a[int((NR+1)/2)]}'; }
-  mc=$(med "${cpp[@]}")
-  mp=$(med "${py[@]}")
+  mc=$(med "${cpp[@]}") mn=$(med "${cppn[@]}") mp=$(med "${py[@]}") mt=$(med "${pyt[@]}")
   ratios=()
-  for ((r = 0; r < rounds; r++)); do
-    ratios+=("$(awk -v c="${cpp[$r]}" -v p="${py[$r]}" 'BEGIN{printf "%.3f", c/p}')")
-  done
+  for ((r = 0; r < rounds; r++)); do ratios+=("$(ratio "${cpp[$r]}" "${py[$r]}")"); done
   echo "SUMMARY res=$res batch=16 threads=$threads cpp_median=$mc python_median=$mp" \
-       "ratio_of_medians=$(awk -v c="$mc" -v p="$mp" 'BEGIN{printf "%.3f", c/p}')" \
+       "ratio_of_medians=$(ratio "$mc" "$mp")" \
        "per_round_ratio_median=$(med "${ratios[@]}")"
+  echo "SUMMARY_BASELINES res=$res cpp_nocache_median=$mn python_tuned_median=$mt" \
+       "cpp/cpp_nocache=$(ratio "$mc" "$mn") cpp/python_tuned=$(ratio "$mc" "$mt")"
   mcc=$(med "${cppc[@]}"); mpc=$(med "${pyc[@]}")
-  echo "SUMMARY_CPU res=$res cpp_it/cpu_s=$mcc python_it/cpu_s=$mpc" \
-       "ratio=$(awk -v c="$mcc" -v p="$mpc" 'BEGIN{printf "%.3f", c/p}')"
+  echo "SUMMARY_CPU res=$res cpp_it/cpu_s=$mcc python_it/cpu_s=$mpc ratio=$(ratio "$mcc" "$mpc")"
 done

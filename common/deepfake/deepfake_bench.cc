@@ -3,6 +3,7 @@
 // (encode + decode per image). Prints one "key value" summary line per measurement.
 //   deepfake_bench --mode=train|infer|peak|all --resolution=64 --batch=16 --steps=10
 //                  --repeats=3 --threads=2 [--encoder_width=32 --decoder_width=32 ...]
+//                  [--torch_cpu_cache=1] (0: libtorch's default allocator, the baseline)
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 
 #include "common/deepfake/model.h"
 #include "common/deepfake/trainer.h"
+#include "common/util/torch_cpu_cache.h"
 
 namespace avatar::deepfake {
 namespace {
@@ -177,6 +179,10 @@ int main(int argc, char** argv) {
   const auto flags = ParseFlags(argc, argv);
   const std::string mode = flags.count("mode") ? flags.at("mode") : "all";
   const int threads = Int(flags, "threads", 2);
+  // The product's binaries install the caching allocator; --torch_cpu_cache=0 measures
+  // libtorch's default (malloc per tensor).
+  const bool cache = Int(flags, "torch_cpu_cache", 1) != 0;
+  if (cache && !avatar::InstallTorchCpuCache().ok()) return 1;
   double peak = 0;
   if (mode == "peak" || mode == "all") peak = PeakMatmulGflops(threads, Int(flags, "repeats", 5));
   if (flags.count("peak_gflops")) peak = std::atof(flags.at("peak_gflops").c_str());
@@ -185,6 +191,12 @@ int main(int argc, char** argv) {
   }
   if (mode == "infer" || mode == "all") {
     if (Infer(flags) != 0) return 1;
+  }
+  if (cache) {
+    const avatar::TorchCpuCacheStats s = avatar::GetTorchCpuCacheStats();
+    std::printf("torch_cpu_cache hits=%lld misses=%lld uncached=%lld peak_in_use_MiB=%.1f\n",
+                static_cast<long long>(s.hits), static_cast<long long>(s.misses),
+                static_cast<long long>(s.uncached), s.peak_in_use_bytes / 1048576.0);
   }
   return 0;
 }

@@ -9,6 +9,7 @@
 #include "common/deepfake/model.h"
 #include "common/deepfake/test_store.h"
 #include "common/deepfake/toy_domains.h"
+#include "common/util/torch_cpu_cache.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
@@ -332,6 +333,32 @@ TEST(TrainerTest, DecodesImageBlobs) {
   EXPECT_EQ(d->a.size(), 2u);
   EXPECT_EQ(d->mask_a[0].channels(), 1);
   EXPECT_EQ(d->b[0].cols, 40);
+}
+
+// The caching tensor allocator the binaries install changes where tensors live, never what
+// a step computes: the same run gives bit-identical losses with and without it. (Installs
+// the cache for the rest of this binary, hence last.)
+TEST(TrainerTest, CachingAllocatorTrainsTheSameRun) {
+  ASSERT_FALSE(TorchCpuCacheInstalled());
+  const TrainOptions o = SmallOptions();
+  const TrainingData data = ToyData(8, 32, /*masks=*/true);
+  auto plain = Trainer::Create(o, data);
+  ASSERT_TRUE(plain.ok());
+  const std::vector<TrainLosses> reference = Steps(**plain, 6);
+  plain->reset();
+
+  ASSERT_TRUE(InstallTorchCpuCache().ok());
+  auto cached = Trainer::Create(o, data);
+  ASSERT_TRUE(cached.ok());
+  const std::vector<TrainLosses> again = Steps(**cached, 6);
+  ASSERT_EQ(again.size(), reference.size());
+  for (size_t i = 0; i < again.size(); ++i) {
+    SCOPED_TRACE(i);
+    EXPECT_EQ(again[i].total, reference[i].total);
+    EXPECT_EQ(again[i].recon_a, reference[i].recon_a);
+    EXPECT_EQ(again[i].f_image, reference[i].f_image);
+  }
+  EXPECT_GT(GetTorchCpuCacheStats().hits, 0);
 }
 
 }  // namespace

@@ -6,4 +6,8 @@ avatar_library(avatar_util
 avatar_test(util_test SRCS util_test.cc DEPS avatar_util)
 
 # libtorch glue for common/deepfake and common/regress (the only users of torch).
-avatar_library(avatar_torch_util SRCS torch_util.cc DEPS avatar_torch absl::status absl::strings)
+avatar_library(avatar_torch_util SRCS torch_util.cc torch_cpu_cache.cc
+  DEPS avatar_torch absl::status absl::strings absl::synchronization absl::flat_hash_map
+       absl::bits)
+
+avatar_test(torch_cpu_cache_test SRCS torch_cpu_cache_test.cc DEPS avatar_torch_util)

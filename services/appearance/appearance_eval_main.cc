@@ -18,6 +18,7 @@
 #include "absl/time/clock.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/util/status_macros.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/appearance/appearance_stages.h"
 #include "services/stage/stage_io.h"
 #include "services/training/training_stages.h"
@@ -114,6 +115,7 @@ absl::Status Run() {
 
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
+  avatar::InstallTorchCpuCache().IgnoreError();  // as avatard does
   absl::Status st = avatar::Run();
   if (!st.ok()) {
     std::cerr << st << "\n";

@@ -6,4 +6,4 @@ avatar_library(avatar_server
        gRPC::grpc++_reflection)
 
 add_executable(avatard main.cc)
-target_link_libraries(avatard PRIVATE avatar_server avatar_util absl::flags absl::flags_parse absl::flags_usage)
+target_link_libraries(avatard PRIVATE avatar_server avatar_util avatar_torch_util absl::flags absl::flags_parse absl::flags_usage)

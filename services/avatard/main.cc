@@ -11,6 +11,7 @@
 #include "absl/strings/str_split.h"
 #include "common/rpc/grpc_status.h"
 #include "common/util/allocator.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/avatard/server.h"
 
 ABSL_FLAG(std::string, mode, "all",
@@ -37,6 +38,10 @@ ABSL_FLAG(int64_t, malloc_trim_threshold_mb, 64,
 ABSL_FLAG(int64_t, malloc_mmap_threshold_mb, 32,
           "blocks at least this large get their own mmap (<= 32, <= the trim threshold)");
 
+ABSL_FLAG(int64_t, torch_cpu_cache_mb, 4096,
+          "free tensor memory kept for reuse by libtorch's CPU allocator (0: libtorch's "
+          "default allocator, malloc per tensor; see common/util/torch_cpu_cache.h)");
+
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("avatard --data_dir=DIR [--mode=all] [--listen=HOST:PORT]");
   absl::ParseCommandLine(argc, argv);
@@ -55,6 +60,19 @@ int main(int argc, char** argv) {
       !st.ok() && st.code() != absl::StatusCode::kUnimplemented) {
     std::cerr << avatar::StatusCodeName(st.code()) << ": --malloc_*: " << st.message() << "\n";
     return 1;
+  }
+
+  if (const int64_t cache_mb = absl::GetFlag(FLAGS_torch_cpu_cache_mb); cache_mb < 0) {
+    std::cerr << "INVALID_ARGUMENT: --torch_cpu_cache_mb must be >= 0\n";
+    return 1;
+  } else if (cache_mb > 0) {
+    avatar::TorchCpuCacheOptions cache;
+    cache.max_cached_bytes = cache_mb << 20;
+    if (absl::Status st = avatar::InstallTorchCpuCache(cache); !st.ok()) {
+      std::cerr << avatar::StatusCodeName(st.code()) << ": --torch_cpu_cache_mb: "
+                << st.message() << "\n";
+      return 1;
+    }
   }
 
   avatar::ServerOptions options;

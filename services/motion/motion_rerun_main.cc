@@ -31,6 +31,7 @@
 #include "common/objstore/fs_object_store.h"
 #include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/motion/motion_stages.h"
 #include "services/motion/regress_data.h"
 #include "services/stage/stage_io.h"
@@ -245,6 +246,7 @@ absl::Status Run() {
 
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
+  avatar::InstallTorchCpuCache().IgnoreError();  // as avatard does
   absl::Status st = avatar::Run();
   if (!st.ok()) {
     std::cerr << st << "\n";

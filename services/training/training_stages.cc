@@ -4,6 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/deepfake/trainer.h"
@@ -12,6 +13,7 @@
 #include "common/motion/segset_dataset.h"
 #include "common/render/turntable_dataset.h"
 #include "common/util/status_macros.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/stage/analysed_frames.h"
 #include "services/stage/stage_io.h"
 
@@ -188,6 +190,10 @@ absl::StatusOr<StageResult> RunTrainStage(const TrainingStageOptions& options,
   storage.store = ctx.store;
   storage.checkpoint_key = ctx.output_prefix() + "checkpoint.pt";
   storage.preview_prefix = ctx.output_prefix() + "previews";
+  // Declared before the trainer, so it runs after the trainer's tensors went back to the
+  // torch CPU cache: the training working set (0.5 GB at 64², 1.3 GB at 128²) is not kept
+  // mapped through the stages that follow.
+  absl::Cleanup release_cache = [] { ReleaseTorchCpuCache(); };
   ASSIGN_OR_RETURN(auto trainer, deepfake::Trainer::Create(topts, data, storage));
   ASSIGN_OR_RETURN(bool resumed, trainer->ResumeFromStore());
   deepfake::RunCallbacks cb;

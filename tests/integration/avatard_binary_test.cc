@@ -55,11 +55,13 @@ int WaitExit(pid_t pid, double timeout_s) {
   return -1;
 }
 
-// Heap settings glibc cannot take stop the binary before it opens anything.
+// Heap settings glibc cannot take, or a negative tensor cache, stop the binary before it
+// opens anything.
 TEST(AvatardBinaryTest, RejectsBadAllocatorFlags) {
   TempDir dir;
   for (const char* flag : {"--malloc_mmap_threshold_mb=64", "--malloc_trim_threshold_mb=-1",
-                           "--malloc_trim_threshold_mb=16"}) {  // 16 < the 32 MiB mmap default
+                           "--malloc_trim_threshold_mb=16",  // 16 < the 32 MiB mmap default
+                           "--torch_cpu_cache_mb=-1"}) {
     SCOPED_TRACE(flag);
     pid_t pid = fork();
     if (pid == 0) {
