@@ -22,11 +22,14 @@ using testing::ToyStyle;
 constexpr int kRes = 32;
 constexpr int kTrainPerSide = 64;
 constexpr int kTestPoses = 24;
-constexpr int kSteps = 500;
+constexpr int kSteps = 1500;  // ~50 s on one thread of the 2-core dev VM
 // Mean absolute reconstruction error in [0, 1] units on the training images.
 constexpr double kMaxReconL1 = 0.065;  // predicting the mean image scores ~0.10
-// Fraction of unseen poses whose swap's nearest A image (of kTestPoses) is its own pose.
+// Fraction of unseen poses whose swap's nearest A image (of kTestPoses) is its own pose
+// (seeds 1-4 gave 0.71-0.92), and of (own, other) pose pairs where the own pose is nearer
+// (0.98-1.00; a swap that ignored the pose would score about 0.5).
 constexpr double kMinSwapTop1Rate = 0.6;
+constexpr double kMinSwapPairwiseRate = 0.9;
 
 double MeanAbs(const cv::Mat& x, const cv::Mat& y) {
   return cv::norm(x, y, cv::NORM_L1) / (255.0 * x.total() * x.channels());
@@ -69,6 +72,7 @@ class QualityTest : public ::testing::Test {
     o.num_threads = 1;
     // Overrides for tuning runs only; CI uses the constants above.
     if (const char* steps = std::getenv("DEEPFAKE_QUALITY_STEPS")) o.max_steps = std::atoi(steps);
+    if (const char* seed = std::getenv("DEEPFAKE_QUALITY_SEED")) o.seed = std::atoi(seed);
     data_ = new TrainingData;
     data_->a = DrawToyFaces(RandomToyPoses(kTrainPerSide, 101), kRes, ToyStyle::kA);
     data_->b = DrawToyFaces(RandomToyPoses(kTrainPerSide, 202), kRes, ToyStyle::kB);  // unpaired
@@ -126,11 +130,9 @@ TEST_F(QualityTest, ReconstructsBothDomains) {
   EXPECT_LT(l1b, kMaxReconL1);
 }
 
-// KNOWN GAP (disabled; run with --gtest_also_run_disabled_tests): at this CPU budget the
-// swap is systematically NOT nearest its own pose (measured top-1 0/24, pairwise ~0.2,
-// i.e. worse than chance: the latent GAN aligned the two pose distributions with a
-// mirrored/permuted correspondence). See the report / README.
-TEST_F(QualityTest, DISABLED_SwapLandsOnTheSamePose) {
+// The swap D_A(E(I_B)) of an unseen pose lands on that pose (see toy_domains.h for why
+// domain B is drawn on black).
+TEST_F(QualityTest, SwapLandsOnTheSamePose) {
   ASSERT_NE(model_, nullptr);
   const auto poses = RandomToyPoses(kTestPoses, 303);  // unseen by training
   const std::vector<cv::Mat> test_a = DrawToyFaces(poses, kRes, ToyStyle::kA);
@@ -154,6 +156,8 @@ TEST_F(QualityTest, DISABLED_SwapLandsOnTheSamePose) {
               top1, kTestPoses, top1_rate, kMinSwapTop1Rate,
               static_cast<double>(pairs_won) / (kTestPoses * (kTestPoses - 1)));
   EXPECT_GE(top1_rate, kMinSwapTop1Rate);
+  EXPECT_GE(static_cast<double>(pairs_won) / (kTestPoses * (kTestPoses - 1)),
+            kMinSwapPairwiseRate);
 }
 
 }  // namespace

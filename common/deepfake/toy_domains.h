@@ -1,7 +1,15 @@
 // Test/benchmark-only: two synthetic image domains of the same "toy face" geometry (head
 // ellipse, eyes, mouth) under a pose (position, roll, mouth opening). Domain A is shaded
-// and textured ("real"), domain B flat-coloured on white ("segmentation render"), so a
-// deepfake must learn the correspondence A <-> B without paired samples. Header-only.
+// and textured ("real"), domain B flat-coloured on black, as the product's segmentation
+// renders are ("segmentation render"), so a deepfake must learn the correspondence A <-> B
+// without paired samples. Header-only.
+//
+// B's background was white until session 7: with the head darker than its background in B
+// and lighter in A, every edge had the opposite sign in the two domains, the shared encoder
+// gave them unrelated features, and the latent GAN matched the two (symmetric) pose
+// distributions with an arbitrary, mostly point-mirrored correspondence (swap nearest its
+// own pose 0/24, pairwise 0.17-0.20, i.e. worse than chance). On black the same training
+// gives 17-22 / 24, pairwise 0.98-1.00 (deepfake_quality_test, seeds 1-4).
 #ifndef AVATAR_COMMON_DEEPFAKE_TOY_DOMAINS_H_
 #define AVATAR_COMMON_DEEPFAKE_TOY_DOMAINS_H_
 
@@ -44,7 +52,7 @@ inline cv::Mat DrawToyFace(const ToyPose& p, int res, ToyStyle style, cv::Mat* m
       img.row(y).setTo(cv::Scalar(90 + 60 * y / s + stripe, 40 + stripe / 2, 30));
     }
   } else {
-    img.setTo(cv::Scalar(255, 255, 255));
+    img.setTo(cv::Scalar(0, 0, 0));  // common/render's default background
   }
   const cv::Point2d c(s * (0.5 + p.dx), s * (0.5 + p.dy));
   const double t = p.roll_deg * M_PI / 180.0;

@@ -142,6 +142,11 @@ std::string LongClipPath() {
       ADD_FAILURE() << "ffmpeg failed: " << cmd;
       std::abort();
     }
+    // One clip per test process, removed when the process exits (it used to stay in /tmp).
+    std::atexit([] {
+      std::error_code ec;
+      fs::remove(LongClipPath(), ec);
+    });
     return p;
   }();
   return *path;
