@@ -1,8 +1,10 @@
 #include "services/appearance/appearance_stages.h"
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "common/render/turntable_dataset.h"
 #include "common/util/status_macros.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/appearance/avatar_head.h"
 
 namespace avatar {
@@ -35,8 +37,12 @@ absl::StatusOr<StageResult> RunTurntableStage(const AppearanceStageOptions& opti
 void RegisterAppearanceStages(const AppearanceStageOptions& options, StageRegistry* registry) {
   auto add = [&](const char* name, absl::StatusOr<StageResult> (*fn)(const AppearanceStageOptions&,
                                                                       const StageContext&)) {
-    registry->Register(name, std::make_unique<FunctionStage>(
-                                 [options, fn](const StageContext& c) { return fn(options, c); }));
+    // The texture stage's deepfake inference leaves blocks in the torch CPU cache; they go
+    // back to the system when a stage ends.
+    registry->Register(name, std::make_unique<FunctionStage>([options, fn](const StageContext& c) {
+      absl::Cleanup release_cache = [] { ReleaseTorchCpuCache(); };
+      return fn(options, c);
+    }));
   };
   add("geometry", &RunGeometryStage);
   add("turntable", &RunTurntableStage);

@@ -10,6 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/deepfake/model.h"
@@ -23,6 +24,7 @@
 #include "common/motion/segset_dataset.h"
 #include "common/render/renderer.h"
 #include "common/util/status_macros.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/motion/motion_head.h"
 #include "services/motion/regress_data.h"
 #include "services/stage/analysed_frames.h"
@@ -554,8 +556,12 @@ absl::StatusOr<StageResult> RunMotionExportStage(const MotionStageOptions& optio
 void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* registry) {
   auto add = [&](const char* name, absl::StatusOr<StageResult> (*fn)(const MotionStageOptions&,
                                                                       const StageContext&)) {
-    registry->Register(name, std::make_unique<FunctionStage>(
-                                 [options, fn](const StageContext& c) { return fn(options, c); }));
+    // Free tensor blocks the stage's networks left in the torch CPU cache go back to the
+    // system when it ends (the train stage does the same for training).
+    registry->Register(name, std::make_unique<FunctionStage>([options, fn](const StageContext& c) {
+      absl::Cleanup release_cache = [] { ReleaseTorchCpuCache(); };
+      return fn(options, c);
+    }));
   };
   add("synth-dataset", &RunSynthDatasetStage);
   add("refine", &RunRefineStage);
