@@ -51,7 +51,9 @@ bool TorchCpuCacheInstalled();
 TorchCpuCacheStats GetTorchCpuCacheStats();
 
 // Frees every cached (free) block; blocks in use are unaffected. Safe to call at any time,
-// also when the cache was never installed.
+// also when the cache was never installed. The stages call it when they end; a training
+// stage running at the same time in another job then re-allocates (and page-faults) the
+// blocks it had freed, once.
 void ReleaseTorchCpuCache();
 
 }  // namespace avatar
