@@ -211,10 +211,13 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   // Crops first (decoding PNGs is not part of the regressor's chain), then the timed chain.
   ASSIGN_OR_RETURN(std::vector<cv::Mat> crops, ReadFrameCrops(ctx.store, frames, ctx.cancel));
   ctx.Report(0.1, absl::StrCat(crops.size(), " aligned crops loaded"));
-  // About 64K pixels per batch (128²: 4, 64²: 16): larger batches spill the convolutions'
-  // activations out of cache and run slower per frame (regress_chain_bench).
+  // Batches of 32 with the torch CPU cache the binaries install (128²: 40 frames/s against 29
+  // at batch 4; 64²: 143 against 135 at 16). Without it every batch's activations are fresh
+  // mappings that page-fault in again, which grows with the batch (128², batch 32: 8 frames/s),
+  // so about 64K pixels per batch then (128²: 4, 64²: 16). regress_chain_bench
+  // [--torch_cpu_cache=0].
   const int res = seg_model->options().resolution;
-  const int kBatch = std::clamp(65536 / (res * res), 1, 32);
+  const int kBatch = TorchCpuCacheInstalled() ? 32 : std::clamp(65536 / (res * res), 1, 32);
   std::vector<regress::Prediction> predictions;
   double chain_s = 0;
   for (size_t i = 0; i < crops.size(); i += kBatch) {

@@ -4,14 +4,18 @@
 // do not change the cost, so both models are freshly initialised / briefly trained.
 //
 //   regress_chain_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//                       [--torch_cpu_cache=0]   (libtorch's default allocator; the product's
+//                                                binaries install the cache)
 #include <benchmark/benchmark.h>
 
+#include <cstring>
 #include <map>
 #include <memory>
 
 #include "common/deepfake/model.h"
 #include "common/deepfake/trainer.h"
 #include "common/regress/regressor.h"
+#include "common/util/torch_cpu_cache.h"
 #include "services/motion/regress_data.h"
 
 namespace avatar {
@@ -88,4 +92,22 @@ BENCHMARK(BM_Chain)->Args({64, 1})->Args({64, 8})->Args({64, 16})->Args({64, 32}
 
 }  // namespace
 }  // namespace avatar
-BENCHMARK_MAIN();
+
+int main(int argc, char** argv) {
+  bool cache = true;
+  int kept = 1;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--torch_cpu_cache=0") == 0) {
+      cache = false;
+    } else {
+      argv[kept++] = argv[i];
+    }
+  }
+  argc = kept;
+  if (cache && !avatar::InstallTorchCpuCache().ok()) return 1;
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
