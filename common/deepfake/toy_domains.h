@@ -4,12 +4,13 @@
 // renders are ("segmentation render"), so a deepfake must learn the correspondence A <-> B
 // without paired samples. Header-only.
 //
-// B's background was white until session 7: with the head darker than its background in B
-// and lighter in A, every edge had the opposite sign in the two domains, the shared encoder
-// gave them unrelated features, and the latent GAN matched the two (symmetric) pose
-// distributions with an arbitrary, mostly point-mirrored correspondence (swap nearest its
-// own pose 0/24, pairwise 0.17-0.20, i.e. worse than chance). On black the same training
-// gives 17-22 / 24, pairwise 0.98-1.00 (deepfake_quality_test, seeds 1-4).
+// B's background was white until session 7, and the swap then landed on the wrong pose
+// (nearest its own pose 0/24, pairwise 0.17-0.20, i.e. worse than chance). Our reading: with
+// the head darker than its background in B and lighter in A, every edge had the opposite
+// sign in the two domains, so the shared encoder's features did not correspond and the latent
+// GAN matched the two (symmetric) pose distributions some other way. On black, the only
+// change, the same training gives 17-22 / 24, pairwise 0.98-1.00 (deepfake_quality_test,
+// seeds 1-4).
 #ifndef AVATAR_COMMON_DEEPFAKE_TOY_DOMAINS_H_
 #define AVATAR_COMMON_DEEPFAKE_TOY_DOMAINS_H_
 
