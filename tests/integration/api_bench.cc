@@ -55,10 +55,16 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double Median(std::vector<double> v) {
+// Pollers in every open-loop GetJob measurement (and its baselines).
+constexpr int kOpenLoopPollers = 100;
+
+// The `percent` quantile (lower, no interpolation); 0 for no samples.
+double Quantile(std::vector<double> v, int percent) {
   std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
+  return v.empty() ? 0 : v[v.size() * percent / 100];
 }
+
+double Median(std::vector<double> v) { return Quantile(std::move(v), 50); }
 
 // Streams `size` bytes into a fresh session without finishing; returns seconds.
 double StreamUpload(v1::AvatarService::Stub* stub, const std::string& chunk, int64_t size) {
@@ -92,11 +98,10 @@ double StreamUpload(v1::AvatarService::Stub* stub, const std::string& chunk, int
 // 100 pollers at `hz` each for `seconds`; returns {p50, p99} in microseconds.
 std::pair<double, double> OpenLoopGetJob(const std::string& address, const std::string& job_id,
                                          double hz, double seconds, unsigned seed) {
-  constexpr int kPollers = 100;
-  std::vector<std::vector<double>> lat(kPollers);
+  std::vector<std::vector<double>> lat(kOpenLoopPollers);
   std::vector<std::thread> ts;
   const auto start = Clock::now() + std::chrono::milliseconds(200);  // channels connect first
-  for (int c = 0; c < kPollers; ++c) {
+  for (int c = 0; c < kOpenLoopPollers; ++c) {
     ts.emplace_back([&, c] {
       grpc::ChannelArguments args;
       args.SetInt("avatar.bench.client", c);  // one connection per poller
@@ -152,11 +157,6 @@ struct OpenLoopResult {
   double late_p99 = 0;                // how far the sender fell behind its schedule
 };
 
-double Quantile(std::vector<double> v, int percent) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() * percent / 100];
-}
-
 OpenLoopResult Summarise(const std::vector<double>& lat, const std::vector<double>& lat_sent,
                          const std::vector<double>& late) {
   OpenLoopResult r;
@@ -167,8 +167,6 @@ OpenLoopResult Summarise(const std::vector<double>& lat, const std::vector<doubl
   r.late_p99 = Quantile(late, 99);
   return r;
 }
-
-constexpr int kOpenLoopPollers = 100;
 
 // The same 100 open-loop pollers driven over gRPC's async API: 100 connections, one
 // completion queue, each call sent at its scheduled time and timed to its completion. The
