@@ -17,7 +17,9 @@
 #define AVATAR_COMMON_UTIL_TORCH_CPU_CACHE_H_
 
 #include <cstdint>
+#include <utility>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/status/status.h"
 
 namespace avatar {
@@ -55,6 +57,16 @@ TorchCpuCacheStats GetTorchCpuCacheStats();
 // stage running at the same time in another job then re-allocates (and page-faults) the
 // blocks it had freed, once.
 void ReleaseTorchCpuCache();
+
+// `fn` wrapped so that ReleaseTorchCpuCache() runs each time it returns, also on error: a
+// stage body whose networks leave blocks in the cache gives them back when the stage ends.
+template <typename Fn>
+auto ReleasingTorchCpuCache(Fn fn) {
+  return [fn = std::move(fn)](auto&&... args) -> decltype(auto) {
+    absl::Cleanup release = [] { ReleaseTorchCpuCache(); };
+    return fn(std::forward<decltype(args)>(args)...);
+  };
+}
 
 }  // namespace avatar
 

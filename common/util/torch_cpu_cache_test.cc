@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "absl/status/statusor.h"
+
 #include <thread>
 #include <vector>
 
@@ -67,6 +69,28 @@ TEST(TorchCpuCacheTest, CapAndReleaseReturnMemory) {
   EXPECT_GT(GetTorchCpuCacheStats().cached_bytes, 0);
   EXPECT_LE(GetTorchCpuCacheStats().cached_bytes, 1 << 20);
   ASSERT_TRUE(InstallTorchCpuCache().ok());  // back to the defaults
+}
+
+TEST(TorchCpuCacheTest, ReleasingWrapperReleasesAfterEachCall) {
+  ASSERT_TRUE(InstallTorchCpuCache().ok());
+  ReleaseTorchCpuCache();
+  float sum = 0;
+  auto body = ReleasingTorchCpuCache([&](int scale) -> absl::StatusOr<float> {
+    {
+      torch::Tensor t = torch::full({1 << 18}, 1.0f);  // 1 MiB, freed into the cache
+      sum = t.sum().item<float>();
+    }
+    EXPECT_GE(GetTorchCpuCacheStats().cached_bytes, 1 << 20);
+    if (scale < 0) return absl::InvalidArgumentError("negative scale");
+    return static_cast<float>(scale) * sum;
+  });
+  absl::StatusOr<float> ok = body(2);
+  ASSERT_TRUE(ok.ok());
+  EXPECT_FLOAT_EQ(*ok, 2.0f * (1 << 18));
+  EXPECT_EQ(GetTorchCpuCacheStats().cached_bytes, 0);
+  absl::StatusOr<float> failed = body(-1);  // released on the error path too
+  EXPECT_EQ(failed.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GetTorchCpuCacheStats().cached_bytes, 0);
 }
 
 TEST(TorchCpuCacheTest, ConcurrentTrainingStepsMatchAcrossThreads) {

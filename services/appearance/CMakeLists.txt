@@ -4,7 +4,7 @@ avatar_library(avatar_appearance
   SRCS appearance_stages.cc geometry_stage.cc texture_stage.cc export_stage.cc avatar_head.cc
        texture_capture.cc evaluation.cc
   DEPS avatar_stage avatar_render avatar_head avatar_rig avatar_gltf avatar_fit avatar_texture
-       avatar_face avatar_deepfake avatar_torch_util absl::cleanup ${OpenCV_LIBS}
+       avatar_face avatar_deepfake avatar_torch_util ${OpenCV_LIBS}
        nlohmann_json::nlohmann_json)
 
 avatar_test(texture_capture_test SRCS texture_capture_test.cc

@@ -1,6 +1,5 @@
 #include "services/appearance/appearance_stages.h"
 
-#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "common/render/turntable_dataset.h"
 #include "common/util/status_macros.h"
@@ -39,10 +38,8 @@ void RegisterAppearanceStages(const AppearanceStageOptions& options, StageRegist
                                                                       const StageContext&)) {
     // The texture stage's deepfake inference leaves blocks in the torch CPU cache; they go
     // back to the system when a stage ends.
-    registry->Register(name, std::make_unique<FunctionStage>([options, fn](const StageContext& c) {
-      absl::Cleanup release_cache = [] { ReleaseTorchCpuCache(); };
-      return fn(options, c);
-    }));
+    registry->Register(name, std::make_unique<FunctionStage>(ReleasingTorchCpuCache(
+                                 [options, fn](const StageContext& c) { return fn(options, c); })));
   };
   add("geometry", &RunGeometryStage);
   add("turntable", &RunTurntableStage);

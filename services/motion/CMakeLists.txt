@@ -3,7 +3,7 @@
 avatar_library(avatar_motion
   SRCS motion_stages.cc motion_head.cc head_calibration.cc regress_data.cc refine_stage.cc
        regress_stage.cc
-  DEPS avatar_regress avatar_torch_util absl::cleanup avatar_texture avatar_stage avatar_motion_lib avatar_motion_metrics avatar_fit avatar_media avatar_gltf avatar_rig
+  DEPS avatar_regress avatar_torch_util avatar_texture avatar_stage avatar_motion_lib avatar_motion_metrics avatar_fit avatar_media avatar_gltf avatar_rig
        avatar_head avatar_render avatar_diffrender avatar_deepfake avatar_face
        nlohmann_json::nlohmann_json)
 

@@ -10,7 +10,6 @@
 
 #include <nlohmann/json.hpp>
 
-#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/deepfake/model.h"
@@ -561,10 +560,8 @@ void RegisterMotionStages(const MotionStageOptions& options, StageRegistry* regi
                                                                       const StageContext&)) {
     // Free tensor blocks the stage's networks left in the torch CPU cache go back to the
     // system when it ends (the train stage does the same for training).
-    registry->Register(name, std::make_unique<FunctionStage>([options, fn](const StageContext& c) {
-      absl::Cleanup release_cache = [] { ReleaseTorchCpuCache(); };
-      return fn(options, c);
-    }));
+    registry->Register(name, std::make_unique<FunctionStage>(ReleasingTorchCpuCache(
+                                 [options, fn](const StageContext& c) { return fn(options, c); })));
   };
   add("synth-dataset", &RunSynthDatasetStage);
   add("refine", &RunRefineStage);
