@@ -274,4 +274,32 @@ absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& emb
   return out;
 }
 
+absl::StatusOr<LabelErrors> CompareToLabels(const std::vector<Prediction>& predictions,
+                                            const std::vector<SyntheticExample>& labels) {
+  if (predictions.size() != labels.size() || labels.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("CompareToLabels: ", predictions.size(),
+                                                   " predictions for ", labels.size(), " labels"));
+  }
+  const int jaw_open = JawControls()[3];
+  LabelErrors e;
+  e.samples = static_cast<int>(labels.size());
+  for (size_t i = 0; i < labels.size(); ++i) {
+    const Prediction& p = predictions[i];
+    const SyntheticExample& l = labels[i];
+    if (p.weights.size() != kNumControls || l.weights.size() != kNumControls) {
+      return absl::InvalidArgumentError(absl::StrCat("CompareToLabels: sample ", i, " has ",
+                                                     p.weights.size(), " / ", l.weights.size(),
+                                                     " weights, expected ", kNumControls));
+    }
+    e.pose_mae_deg += (std::abs(p.pitch_deg - l.pitch_deg) + std::abs(p.yaw_deg - l.yaw_deg) +
+                       std::abs(p.roll_deg - l.roll_deg)) / 3;
+    e.jaw_open_mae += std::abs(p.weights[jaw_open] - l.weights[jaw_open]);
+    e.weights_rmse += std::sqrt((p.weights - l.weights).squaredNorm() / kNumControls);
+  }
+  e.pose_mae_deg /= e.samples;
+  e.jaw_open_mae /= e.samples;
+  e.weights_rmse /= e.samples;
+  return e;
+}
+
 }  // namespace avatar::regress

@@ -126,6 +126,20 @@ class Regressor {
 // predicts the other 48.
 const std::array<int, 4>& JawControls();
 
+// Predictions against synthetic labels, in the terms of the motion evaluation (pose error
+// per sample (|d pitch| + |d yaw| + |d roll|) / 3; |d jawOpen|; RMS over the 52 weights),
+// averaged over samples. On the training samples themselves it is the regressor's fit in the
+// domain it learned: what it reads where the segmentation swap is perfect.
+struct LabelErrors {
+  int samples = 0;
+  double pose_mae_deg = 0;
+  double jaw_open_mae = 0;
+  double weights_rmse = 0;
+};
+// INVALID_ARGUMENT when the counts differ, there are none, or a weight vector is not 52 long.
+absl::StatusOr<LabelErrors> CompareToLabels(const std::vector<Prediction>& predictions,
+                                            const std::vector<SyntheticExample>& labels);
+
 }  // namespace avatar::regress
 
 #endif  // AVATAR_COMMON_REGRESS_REGRESSOR_H_

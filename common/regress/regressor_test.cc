@@ -156,6 +156,31 @@ TEST_F(RegressorTest, LearnsTheToyProblem) {
   EXPECT_GT(r.stage3_seconds, 0);
 }
 
+TEST(CompareToLabelsTest, MeasuresWhatItSays) {
+  SyntheticExample a, b;
+  a.weights = Eigen::VectorXf::Zero(kNumControls);
+  b.weights = Eigen::VectorXf::Constant(kNumControls, 0.5f);
+  a.pitch_deg = 1;
+  b.yaw_deg = -10;
+  Prediction pa, pb;
+  pa.weights = a.weights;
+  pa.weights[JawControls()[3]] = 0.4f;  // jawOpen off by 0.4
+  pa.pitch_deg = 4;                     // 3 degrees on one angle: 1 degree pose error
+  pb.weights = b.weights.array() + 0.1f;  // every weight off by 0.1
+  pb.yaw_deg = -10;
+  pb.roll_deg = 6;                        // 2 degrees pose error
+  absl::StatusOr<LabelErrors> e = CompareToLabels({pa, pb}, {a, b});
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_EQ(e->samples, 2);
+  EXPECT_NEAR(e->pose_mae_deg, 1.5, 1e-9);
+  EXPECT_NEAR(e->jaw_open_mae, (0.4 + 0.1) / 2, 1e-6);
+  EXPECT_NEAR(e->weights_rmse, (0.4 / std::sqrt(52.0) + 0.1) / 2, 1e-6);
+  EXPECT_EQ(CompareToLabels({pa}, {a, b}).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(CompareToLabels({}, {}).status().code(), absl::StatusCode::kInvalidArgument);
+  pa.weights.resize(3);
+  EXPECT_EQ(CompareToLabels({pa, pb}, {a, b}).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(RegressorTest, PredictionsAreInRange) {
   ASSERT_NE(model_, nullptr);
   absl::StatusOr<std::vector<Prediction>> pred = model_->Predict(test_e_.topRows(20));

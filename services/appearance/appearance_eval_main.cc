@@ -6,9 +6,10 @@
 // writes only under tenants/<tenant>/jobs/<job>/eval-<tag>/.
 //
 //   appearance_eval --data_dir=DIR --job=job_... [--head_confidence_on_face=1]
-//                   [--texture_size=1024] [--face_views=20] [--tag=NAME]
+//                   [--texture_size=1024] [--face_views=20] [--gather_k=16] [--tag=NAME]
 //                   [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                    [--train_dssim_weight=W] [--train_batch_size=B]]
+//                   [--train_model=KEY] [--deepfake_reference]
 #include <cstdio>
 #include <iostream>
 
@@ -16,10 +17,20 @@
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "common/deepfake/model.h"
+#include "common/face/aligned_crop.h"
+#include "common/face/head_face_template.h"
 #include "common/objstore/fs_object_store.h"
+#include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
 #include "common/util/torch_cpu_cache.h"
 #include "services/appearance/appearance_stages.h"
+#include "services/appearance/avatar_head.h"
+#include "services/appearance/evaluation.h"
+#include "services/stage/analysed_frames.h"
 #include "services/stage/stage_io.h"
 #include "services/training/training_stages.h"
 
@@ -31,6 +42,7 @@ ABSL_FLAG(double, head_confidence_on_face, -1, "override (see TextureCaptureOpti
 ABSL_FLAG(int, texture_size, 0, "override the texture size");
 ABSL_FLAG(int, face_views, 0, "override the number of deepfake views");
 ABSL_FLAG(double, max_radius_texels, 0, "override the gathering radius cap");
+ABSL_FLAG(int, gather_k, 0, "override the photons gathered per texel");
 ABSL_FLAG(int, retrain_steps, 0,
           "> 0: first re-train the deepfake from scratch for this many steps (under "
           "eval-<tag>/train/, no wall cap) and texture with it instead of the job's");
@@ -39,9 +51,77 @@ ABSL_FLAG(double, train_priority_weight, -1,
           "with --retrain_steps: weight of the eyes-and-mouth priority L1");
 ABSL_FLAG(double, train_dssim_weight, -1, "with --retrain_steps: DSSIM weight of the reconstruction");
 ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
+ABSL_FLAG(std::string, train_model, "",
+          "texture with this deepfake model (object key) instead of the job's");
+ABSL_FLAG(bool, deepfake_reference, false,
+          "also score the deepfake's in-sample reference: the held-out frames with their face "
+          "crop replaced by the network's reconstruction D_R(E(crop)), splatted like the "
+          "in-sample reference");
 
 namespace avatar {
 namespace {
+
+// The deepfake's ceiling on the scored frames. Ours splats D_R(E(render)), swaps of renders,
+// which are no closer to a held-out frame than the network's reconstruction D_R(E(crop)) of
+// that very frame; splatting those reconstructions (composited into the frames) through the
+// fitted poses, exactly like the in-sample reference, scores what a face texture from this
+// network could reach at best. Printed next to the pixel reference and the baseline.
+absl::StatusOr<nlohmann::json> DeepfakeReference(const AppearanceStageOptions& options,
+                                                 const StageContext& ctx,
+                                                 const std::string& baseline_key) {
+  ASSIGN_OR_RETURN(head::HeadMesh head, LoadJobHead(ctx));
+  ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
+  ASSIGN_OR_RETURN(auto model, deepfake::DeepfakeModel::Load(*ctx.store, model_key));
+  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
+  ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
+  ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(ctx.store, frames_key));
+  face::CropOptions crop_opts;
+  crop_opts.size_px = model->options().resolution;
+  std::vector<RealView> frames, reconstructed;
+  double crop_psnr = 0;
+  for (const AnalysedFrame* f : set.HeldOut()) {
+    if (static_cast<int>(frames.size()) >= options.evaluation.max_frames) break;
+    RealView v;
+    v.id = f->id;
+    ASSIGN_OR_RETURN(v.image, GetImage(ctx.store, f->frame_key));
+    v.landmarks = f->landmarks;
+    ASSIGN_OR_RETURN(face::AlignedCrop crop, face::MakeAlignedCrop(v.image, v.landmarks, tmpl, crop_opts));
+    ASSIGN_OR_RETURN(deepfake::Latents z, model->Encode({crop.image}));
+    ASSIGN_OR_RETURN(std::vector<cv::Mat> recon, model->DecodeA(z));
+    crop_psnr += cv::PSNR(recon[0], crop.image);
+    cv::Mat image_from_crop(2, 3, CV_64F);
+    for (int r = 0; r < 2; ++r) {
+      for (int c = 0; c < 3; ++c) image_from_crop.at<double>(r, c) = crop.image_from_crop(r, c);
+    }
+    cv::Mat warped, inside;
+    cv::warpAffine(recon[0], warped, image_from_crop, v.image.size(), cv::INTER_LINEAR);
+    cv::warpAffine(cv::Mat(recon[0].size(), CV_8U, cv::Scalar(255)), inside, image_from_crop,
+                   v.image.size(), cv::INTER_NEAREST);
+    cv::erode(inside, inside, cv::Mat());  // no interpolated border pixels
+    RealView r = v;
+    r.image = v.image.clone();
+    warped.copyTo(r.image, inside);
+    frames.push_back(std::move(v));
+    reconstructed.push_back(std::move(r));
+  }
+  if (frames.empty()) return absl::FailedPreconditionError("the job has no held-out frames");
+  ASSIGN_OR_RETURN(render::Texture pixels,
+                   BuildReferenceTexture(head, frames, options.evaluation, options.texture));
+  ASSIGN_OR_RETURN(render::Texture network,
+                   BuildReferenceTexture(head, reconstructed, options.evaluation, options.texture));
+  ASSIGN_OR_RETURN(cv::Mat baseline_bgr, GetImage(ctx.store, baseline_key));
+  ASSIGN_OR_RETURN(render::Texture baseline, texture::TextureFromBgr8(baseline_bgr));
+  EvaluationOptions eo = options.evaluation;
+  ASSIGN_OR_RETURN(EvaluationResult ev, EvaluateTextures(head, network, baseline, frames, eo, nullptr, &pixels));
+  return nlohmann::json{{"frames", frames.size()},
+                        {"reconstruction_crop_psnr_db", crop_psnr / frames.size()},
+                        {"deepfake_reference_psnr_db", ev.mean_psnr_ours},
+                        {"pixel_reference_psnr_db", ev.mean_psnr_reference},
+                        {"baseline_psnr_db", ev.mean_psnr_baseline},
+                        {"deepfake_reference_ssim", ev.mean_ssim_ours},
+                        {"pixel_reference_ssim", ev.mean_ssim_reference},
+                        {"baseline_ssim", ev.mean_ssim_baseline}};
+}
 
 absl::Status Run() {
   const std::string data_dir = absl::GetFlag(FLAGS_data_dir);
@@ -59,6 +139,7 @@ absl::Status Run() {
   }
   if (absl::GetFlag(FLAGS_texture_size) > 0) options.texture.texture_size = absl::GetFlag(FLAGS_texture_size);
   if (absl::GetFlag(FLAGS_face_views) > 0) options.texture.face_views = absl::GetFlag(FLAGS_face_views);
+  if (absl::GetFlag(FLAGS_gather_k) > 0) options.texture.gather.k = absl::GetFlag(FLAGS_gather_k);
   if (absl::GetFlag(FLAGS_max_radius_texels) > 0) {
     options.texture.gather.max_radius_texels = static_cast<float>(absl::GetFlag(FLAGS_max_radius_texels));
   }
@@ -80,6 +161,7 @@ absl::Status Run() {
   in["turntable.dataset"] = jp + "turntable/dataset";
   in["curate.dataset"] = jp + "curate/curated.json";
   in["train.model"] = jp + "train/model.pt";
+  if (!absl::GetFlag(FLAGS_train_model).empty()) in["train.model"] = absl::GetFlag(FLAGS_train_model);
   StageContext ctx;
   ctx.request = &request;
   ctx.store = store.get();
@@ -103,10 +185,13 @@ absl::Status Run() {
   ASSIGN_OR_RETURN(nlohmann::json ev, GetJson(store.get(), exp.outputs.at("evaluation")));
   ASSIGN_OR_RETURN(nlohmann::json report, GetJson(store.get(), out + "texture/report.json"));
   ev.erase("frames");
-  std::cout << nlohmann::json({{"texture", report}, {"evaluation", ev},
-                               {"head_confidence_on_face", options.texture.head_confidence_on_face}})
-                   .dump(1)
-            << "\n";
+  nlohmann::json printed = {{"texture", report}, {"evaluation", ev},
+                            {"head_confidence_on_face", options.texture.head_confidence_on_face}};
+  if (absl::GetFlag(FLAGS_deepfake_reference)) {
+    ASSIGN_OR_RETURN(printed["deepfake_reference"],
+                     DeepfakeReference(options, ctx, tex.outputs.at("baseline")));
+  }
+  std::cout << printed.dump(1) << "\n";
   return absl::OkStatus();
 }
 

@@ -11,6 +11,17 @@
 #include "common/util/status_macros.h"
 
 namespace avatar {
+namespace {
+
+// The evenly spaced subset of held_out that is scored.
+std::vector<const RealView*> ScoredFrames(const std::vector<RealView>& held_out, int max_frames) {
+  const size_t n = std::min<size_t>(held_out.size(), std::max(0, max_frames));
+  std::vector<const RealView*> frames;
+  for (size_t k = 0; k < n; ++k) frames.push_back(&held_out[k * held_out.size() / n]);
+  return frames;
+}
+
+}  // namespace
 
 nlohmann::json EvaluationResult::ToJson() const {
   nlohmann::json frames_json = nlohmann::json::array();
@@ -22,8 +33,12 @@ nlohmann::json EvaluationResult::ToJson() const {
                            {"psnr_baseline_db", f.psnr_baseline},
                            {"ssim_ours", f.ssim_ours},
                            {"ssim_baseline", f.ssim_baseline}});
+    if (has_reference) {
+      frames_json.back()["psnr_reference_db"] = f.psnr_reference;
+      frames_json.back()["ssim_reference"] = f.ssim_reference;
+    }
   }
-  return {{"metric", "PSNR/SSIM inside the face-skin mask, held-out frames, 8-bit BGR"},
+  nlohmann::json j = {{"metric", "PSNR/SSIM inside the face-skin mask, held-out frames, 8-bit BGR"},
           {"held_out_frames", frames.size()},
           {"mean_psnr_ours_db", mean_psnr_ours},
           {"mean_psnr_baseline_db", mean_psnr_baseline},
@@ -31,6 +46,16 @@ nlohmann::json EvaluationResult::ToJson() const {
           {"mean_ssim_ours", mean_ssim_ours},
           {"mean_ssim_baseline", mean_ssim_baseline},
           {"frames", frames_json}};
+  if (has_reference) {
+    j["in_sample_reference"] = {
+        {"what", "the scored frames' own pixels splatted through their fitted poses like the "
+                 "baseline's, scored on those same frames: about the best a static texture "
+                 "reaches on this geometry and these poses"},
+        {"mean_psnr_db", mean_psnr_reference},
+        {"mean_ssim", mean_ssim_reference},
+        {"headroom_over_baseline_db", mean_psnr_reference - mean_psnr_baseline}};
+  }
+  return j;
 }
 
 absl::Status RenderTextured(render::Renderer& renderer, const HeadGeometry& head,
@@ -65,7 +90,8 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
                                                   const render::Texture& baseline,
                                                   const std::vector<RealView>& held_out,
                                                   const EvaluationOptions& options,
-                                                  const CancelToken* cancel) {
+                                                  const CancelToken* cancel,
+                                                  const render::Texture* reference) {
   if (held_out.empty()) {
     return absl::FailedPreconditionError("evaluation needs held-out frames (holdout_fraction > 0)");
   }
@@ -73,13 +99,15 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
   ASSIGN_OR_RETURN(HeadGeometry geometry, PrepareHeadGeometry(mesh));
   render::Renderer renderer;
   EvaluationResult result;
-  const int n = std::min<int>(held_out.size(), options.max_frames);
+  const std::vector<const RealView*> scored = ScoredFrames(held_out, options.max_frames);
+  const int n = static_cast<int>(scored.size());
+  result.has_reference = reference != nullptr;
   constexpr int kPreviewRows = 4;
   constexpr int kCell = 160;
   result.preview = cv::Mat(std::min(n, kPreviewRows) * kCell, 3 * kCell, CV_8UC3, cv::Scalar(0, 0, 0));
   for (int k = 0; k < n; ++k) {
     RETURN_IF_ERROR(cancel ? cancel->Check() : absl::OkStatus());
-    const RealView& v = held_out[static_cast<size_t>(k) * held_out.size() / n];
+    const RealView& v = *scored[k];
     ASSIGN_OR_RETURN(fit::RigidFit pose, fit::FitRigidPose(fit_ctx, mesh, mesh.positions, v.landmarks,
                                                            v.image.cols, v.image.rows, options.pose_fit));
     cv::Mat img_ours, img_base, mask, unused;
@@ -99,6 +127,12 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
     ASSIGN_OR_RETURN(s.psnr_baseline, texture::MaskedPsnr(img_base, v.image, mask));
     ASSIGN_OR_RETURN(s.ssim_ours, texture::MaskedSsim(img_ours, v.image, mask));
     ASSIGN_OR_RETURN(s.ssim_baseline, texture::MaskedSsim(img_base, v.image, mask));
+    if (reference != nullptr) {
+      cv::Mat img_ref;
+      RETURN_IF_ERROR(RenderTextured(renderer, geometry, *reference, pose.camera, options.supersampling, &img_ref, &unused));
+      ASSIGN_OR_RETURN(s.psnr_reference, texture::MaskedPsnr(img_ref, v.image, mask));
+      ASSIGN_OR_RETURN(s.ssim_reference, texture::MaskedSsim(img_ref, v.image, mask));
+    }
     if (static_cast<int>(result.frames.size()) < kPreviewRows) {
       // Crop around the face mask for the preview row.
       cv::Rect box = cv::boundingRect(mask);
@@ -123,8 +157,25 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
     result.mean_psnr_baseline += s.psnr_baseline / result.frames.size();
     result.mean_ssim_ours += s.ssim_ours / result.frames.size();
     result.mean_ssim_baseline += s.ssim_baseline / result.frames.size();
+    result.mean_psnr_reference += s.psnr_reference / result.frames.size();
+    result.mean_ssim_reference += s.ssim_reference / result.frames.size();
   }
   return result;
+}
+
+absl::StatusOr<render::Texture> BuildReferenceTexture(const head::HeadMesh& mesh,
+                                                      const std::vector<RealView>& held_out,
+                                                      const EvaluationOptions& options,
+                                                      const TextureCaptureOptions& splatting,
+                                                      const CancelToken* cancel) {
+  std::vector<RealView> frames;
+  for (const RealView* v : ScoredFrames(held_out, options.max_frames)) frames.push_back(*v);
+  if (frames.empty()) {
+    return absl::FailedPreconditionError("evaluation needs held-out frames (holdout_fraction > 0)");
+  }
+  ASSIGN_OR_RETURN(RealSplat splat, SplatRealViews(mesh, frames, splatting, cancel));
+  ASSIGN_OR_RETURN(cv::Mat bgr, FilledBgr8(splat.estimate));
+  return texture::TextureFromBgr8(bgr);
 }
 
 }  // namespace avatar

@@ -25,6 +25,9 @@ struct EvaluationOptions {
   int mask_erode_px = 2;  // drop silhouette pixels of the face mask
   int max_frames = 60;    // evenly spaced subset of the held-out frames
   int supersampling = 2;
+  // Also score BuildReferenceTexture's in-sample reference (splats the scored frames: about
+  // 1 s per frame on 2 cores).
+  bool in_sample_reference = true;
 };
 
 struct FrameScore {
@@ -33,12 +36,15 @@ struct FrameScore {
   int mask_px = 0;
   double psnr_ours = 0, psnr_baseline = 0;  // dB, 8-bit BGR
   double ssim_ours = 0, ssim_baseline = 0;
+  double psnr_reference = 0, ssim_reference = 0;  // 0 without a reference texture
 };
 
 struct EvaluationResult {
   std::vector<FrameScore> frames;
   double mean_psnr_ours = 0, mean_psnr_baseline = 0;
   double mean_ssim_ours = 0, mean_ssim_baseline = 0;
+  bool has_reference = false;
+  double mean_psnr_reference = 0, mean_ssim_reference = 0;
   cv::Mat preview;  // a few rows of frame | ours | baseline
   nlohmann::json ToJson() const;
 };
@@ -49,13 +55,26 @@ absl::Status RenderTextured(render::Renderer& renderer, const HeadGeometry& head
                             const render::Texture& texture, const render::Camera& camera,
                             int supersampling, cv::Mat* bgr, cv::Mat* face_mask);
 
-// FAILED_PRECONDITION when there is no held-out frame.
+// FAILED_PRECONDITION when there is no held-out frame. `reference` (optional) is scored on
+// the same frames: the in-sample reference of BuildReferenceTexture.
 absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
                                                   const render::Texture& ours,
                                                   const render::Texture& baseline,
                                                   const std::vector<RealView>& held_out,
                                                   const EvaluationOptions& options,
-                                                  const CancelToken* cancel = nullptr);
+                                                  const CancelToken* cancel = nullptr,
+                                                  const render::Texture* reference = nullptr);
+
+// The in-sample reference: the held-out frames' own pixels splatted through their fitted
+// poses, exactly as the baseline splats its training frames. Scored on those same frames it
+// estimates what a static texture can reach on this geometry and these poses (the per-texel
+// mean of what the frames show); the margin between it and the baseline bounds what any
+// texture, ours included, can gain over the baseline.
+absl::StatusOr<render::Texture> BuildReferenceTexture(const head::HeadMesh& mesh,
+                                                      const std::vector<RealView>& held_out,
+                                                      const EvaluationOptions& options,
+                                                      const TextureCaptureOptions& splatting,
+                                                      const CancelToken* cancel = nullptr);
 
 }  // namespace avatar
 

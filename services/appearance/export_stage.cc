@@ -1,5 +1,7 @@
 // The "export" stage: the textured, rigged GLB (the job's avatar.glb), a turntable strip of
 // the textured avatar, and the held-out evaluation against the baseline texture.
+#include <optional>
+
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -100,15 +102,26 @@ absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options
   if (held_out.empty()) {
     evaluation = {{"skipped", "no held-out frames (holdout_fraction < 0)"}};
   } else {
+    std::optional<render::Texture> reference;
+    if (options.evaluation.in_sample_reference) {
+      ctx.Report(0.5, absl::StrFormat("in-sample reference from %d held-out frames", held_out.size()));
+      ASSIGN_OR_RETURN(reference, BuildReferenceTexture(head, held_out, options.evaluation,
+                                                        options.texture, ctx.cancel));
+    }
+    ctx.Report(0.6, absl::StrFormat("scoring %d held-out frames", held_out.size()));
     ASSIGN_OR_RETURN(EvaluationResult ev,
-                     EvaluateTextures(head, ours, baseline, held_out, options.evaluation, ctx.cancel));
+                     EvaluateTextures(head, ours, baseline, held_out, options.evaluation, ctx.cancel,
+                                      reference ? &*reference : nullptr));
     evaluation = ev.ToJson();
     const std::string ev_png = out + "evaluation.png";
     RETURN_IF_ERROR(PutPng(ctx.store, ev_png, ev.preview));
     result.AddArtifact("export/evaluation.png", ev_png, "image/png");
-    ctx.Report(0.95, absl::StrFormat("held-out PSNR %.2f dB (baseline %.2f dB), SSIM %.3f (%.3f)",
-                                     ev.mean_psnr_ours, ev.mean_psnr_baseline, ev.mean_ssim_ours,
-                                     ev.mean_ssim_baseline));
+    ctx.Report(0.95, absl::StrFormat("held-out PSNR %.2f dB (baseline %.2f dB%s), SSIM %.3f (%.3f)",
+                                     ev.mean_psnr_ours, ev.mean_psnr_baseline,
+                                     ev.has_reference ? absl::StrFormat("; in-sample reference %.2f dB",
+                                                                        ev.mean_psnr_reference)
+                                                      : "",
+                                     ev.mean_ssim_ours, ev.mean_ssim_baseline));
   }
   const std::string ev_key = out + "evaluation.json";
   RETURN_IF_ERROR(PutJson(ctx.store, ev_key, evaluation));

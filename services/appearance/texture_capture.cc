@@ -73,13 +73,6 @@ double Coverage(const cv::Mat& confidence, const cv::Mat& charts, int chart) {
   return n == 0 ? 0.0 : static_cast<double>(seen) / n;
 }
 
-absl::StatusOr<cv::Mat> FillToBgr8(const texture::TextureEstimate& e) {
-  ASSIGN_OR_RETURN(cv::Mat filled, texture::PullPushFill(e.color, e.confidence));
-  cv::Mat out;
-  filled.convertTo(out, CV_8UC3, 255.0);
-  return out;
-}
-
 }  // namespace
 
 absl::Status TextureCaptureOptions::Validate() const {
@@ -140,6 +133,54 @@ absl::StatusOr<ViewGeometry> RenderViewGeometry(render::Renderer& renderer,
     }
   }
   return g;
+}
+
+absl::StatusOr<cv::Mat> FilledBgr8(const texture::TextureEstimate& estimate) {
+  ASSIGN_OR_RETURN(cv::Mat filled, texture::PullPushFill(estimate.color, estimate.confidence));
+  cv::Mat out;
+  filled.convertTo(out, CV_8UC3, 255.0);
+  return out;
+}
+
+absl::StatusOr<RealSplat> SplatRealViews(const head::HeadMesh& mesh,
+                                         const std::vector<RealView>& views,
+                                         const TextureCaptureOptions& options,
+                                         const CancelToken* cancel,
+                                         const std::function<void(int, int)>& on_view) {
+  RETURN_IF_ERROR(options.Validate());
+  if (views.empty()) return absl::FailedPreconditionError("texture: no real frames to splat");
+  ASSIGN_OR_RETURN(HeadGeometry geometry, PrepareHeadGeometry(mesh));
+  ASSIGN_OR_RETURN(cv::Mat texel_chart, texture::RasterizeCharts(mesh.uvs, mesh.triangles,
+                                                                 geometry.chart,
+                                                                 options.texture_size));
+  ASSIGN_OR_RETURN(fit::RigidFitContext fit_ctx, fit::RigidFitContext::Create(mesh));
+  render::Renderer renderer;
+  texture::PhotonMapBuilder photons;
+  RealSplat result;
+  double rms_sum = 0;
+  for (size_t k = 0; k < views.size(); ++k) {
+    RETURN_IF_ERROR(cancel ? cancel->Check() : absl::OkStatus());
+    const RealView& m = views[k];
+    auto pose = fit::FitRigidPose(fit_ctx, mesh, mesh.positions, m.landmarks, m.image.cols,
+                                  m.image.rows, options.pose_fit);
+    if (!pose.ok()) return Annotate(pose.status(), absl::StrCat("pose fit of frame ", m.id));
+    rms_sum += pose->rms_iod;
+    ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, geometry, pose->camera));
+    texture::ViewWeighting vw;
+    vw.pixel_weight = ViewAngleWeight(g.weight, options.min_view_cos);
+    vw.erode_px = options.head_erode_px;
+    ASSIGN_OR_RETURN(int64_t n, photons.AddView(m.image, g.uv, g.valid, g.chart, vw));
+    result.photons += static_cast<int>(n);
+    if (on_view) on_view(static_cast<int>(k) + 1, static_cast<int>(views.size()));
+  }
+  result.fit_rms_iod = rms_sum / views.size();
+  if (photons.map().empty()) {
+    return absl::FailedPreconditionError("texture: no real pixels landed on the head");
+  }
+  texture::GatherOptions gopts = options.gather;
+  gopts.size = options.texture_size;
+  ASSIGN_OR_RETURN(result.estimate, texture::GatherTexture(photons.map(), texel_chart, gopts, cancel));
+  return result;
 }
 
 absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
@@ -223,41 +264,18 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
   result.face_coverage = Coverage(result.face.confidence, texel_chart, texture::kFaceChart);
 
   // 2. Head texture from the real matches through the pose-fitted head.
-  ASSIGN_OR_RETURN(fit::RigidFitContext fit_ctx, fit::RigidFitContext::Create(mesh));
-  std::vector<int> order(reals.size());
-  for (size_t i = 0; i < reals.size(); ++i) order[i] = static_cast<int>(i);
-  if (static_cast<int>(order.size()) > options.head_views) {
-    std::vector<int> keep;
-    for (int k = 0; k < options.head_views; ++k) {
-      keep.push_back(order[static_cast<size_t>(k) * order.size() / options.head_views]);
-    }
-    order = keep;
-  }
-  texture::PhotonMapBuilder head_photons;
-  double rms_sum = 0;
-  int fitted = 0;
-  for (size_t k = 0; k < order.size(); ++k) {
-    RETURN_IF_ERROR(check_cancel());
-    const RealView& m = reals[order[k]];
-    auto pose = fit::FitRigidPose(fit_ctx, mesh, mesh.positions, m.landmarks, m.image.cols,
-                                  m.image.rows, options.pose_fit);
-    if (!pose.ok()) return Annotate(pose.status(), absl::StrCat("pose fit of frame ", m.id));
-    rms_sum += pose->rms_iod;
-    ++fitted;
-    ASSIGN_OR_RETURN(ViewGeometry g, RenderViewGeometry(renderer, geometry, pose->camera));
-    texture::ViewWeighting vw;
-    vw.pixel_weight = ViewAngleWeight(g.weight, options.min_view_cos);
-    vw.erode_px = options.head_erode_px;
-    ASSIGN_OR_RETURN(int64_t n, head_photons.AddView(m.image, g.uv, g.valid, g.chart, vw));
-    result.head_photons += static_cast<int>(n);
-    report(0.3 + 0.3 * (k + 1) / order.size(),
-           absl::StrCat("splatted ", k + 1, " of ", order.size(), " real matches"));
-  }
-  result.head_fit_rms_iod = fitted ? rms_sum / fitted : 0;
-  if (head_photons.map().empty()) {
-    return absl::FailedPreconditionError("texture: no real pixels landed on the head");
-  }
-  ASSIGN_OR_RETURN(result.head, texture::GatherTexture(head_photons.map(), texel_chart, gopts, cancel));
+  // Up to head_views of them, evenly spaced.
+  const size_t n_head = std::min(reals.size(), static_cast<size_t>(options.head_views));
+  std::vector<RealView> head_views;
+  for (size_t k = 0; k < n_head; ++k) head_views.push_back(reals[k * reals.size() / n_head]);
+  ASSIGN_OR_RETURN(RealSplat splat,
+                   SplatRealViews(mesh, head_views, options, cancel, [&](int done, int total) {
+                     report(0.3 + 0.3 * done / total,
+                            absl::StrCat("splatted ", done, " of ", total, " real matches"));
+                   }));
+  result.head = std::move(splat.estimate);
+  result.head_photons = splat.photons;
+  result.head_fit_rms_iod = splat.fit_rms_iod;
   result.head_coverage = Coverage(result.head.confidence, texel_chart, -1);
   report(0.8, "merging and filling");
 
@@ -272,8 +290,8 @@ absl::StatusOr<CapturedTexture> CaptureTexture(const head::HeadMesh& mesh,
   }
   ASSIGN_OR_RETURN(texture::TextureEstimate merged,
                    texture::MergeByConfidence(result.face, head_for_merge));
-  ASSIGN_OR_RETURN(result.texture, FillToBgr8(merged));
-  ASSIGN_OR_RETURN(result.baseline, FillToBgr8(result.head));
+  ASSIGN_OR_RETURN(result.texture, FilledBgr8(merged));
+  ASSIGN_OR_RETURN(result.baseline, FilledBgr8(result.head));
 
   // 4. Preview rows: aligned render | its deepfake | its best real match (aligned alike).
   const int rows = std::min<int>(8, static_cast<int>(renders.size()));

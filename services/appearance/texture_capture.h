@@ -8,6 +8,7 @@
 #ifndef AVATAR_SERVICES_APPEARANCE_TEXTURE_CAPTURE_H_
 #define AVATAR_SERVICES_APPEARANCE_TEXTURE_CAPTURE_H_
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -96,6 +97,23 @@ struct CapturedTexture {
   double head_coverage = 0;           // fraction of charted texels with head data
   double head_fit_rms_iod = 0;        // mean landmark error of the pose fits
 };
+
+// Real frames splatted through the head posed by a rigid fit to each frame's landmarks, on
+// every chart: the head texture's data (alone, the baseline's). on_view(done, total) after
+// each frame.
+struct RealSplat {
+  texture::TextureEstimate estimate;
+  int photons = 0;
+  double fit_rms_iod = 0;  // mean landmark error of the pose fits
+};
+absl::StatusOr<RealSplat> SplatRealViews(const head::HeadMesh& mesh,
+                                         const std::vector<RealView>& views,
+                                         const TextureCaptureOptions& options,
+                                         const CancelToken* cancel = nullptr,
+                                         const std::function<void(int, int)>& on_view = {});
+
+// The estimate with its unseen texels pull-push filled, as 8-bit BGR.
+absl::StatusOr<cv::Mat> FilledBgr8(const texture::TextureEstimate& estimate);
 
 // renders: the face views (caller picks them); reals: distinct real frames (the renders'
 // best matches) for the head pass, up to head_views of them evenly spaced;

@@ -29,6 +29,9 @@ constexpr double kMinUnlitPsnrDb = 45.0;
 constexpr double kMinLitPsnrDb = 18.0;
 constexpr double kMinFaceCoverage = 0.6;  // of the face chart seen by the head pass
 constexpr double kMaxFitRmsIod = 0.03;
+// On clean frames the in-sample reference (a gathered estimate) comes within this of the
+// exact texture (measured: 0.6 dB).
+constexpr double kReferenceBelowTruthDb = 2.0;
 constexpr double kLandmarkNoisePx = 0.5;
 
 class TextureCaptureTest : public ::testing::Test {
@@ -222,6 +225,38 @@ TEST_F(TextureCaptureTest, EvaluationPrefersTheTrueTexture) {
   EXPECT_EQ(ev->frames.size(), 5u);
   EXPECT_GT(ev->mean_psnr_ours, ev->mean_psnr_baseline + 6.0);
   EXPECT_GT(ev->mean_ssim_ours, ev->mean_ssim_baseline);
+}
+
+TEST_F(TextureCaptureTest, InSampleReferenceComesCloseToTheTrueTexture) {
+  // The reference splats the scored frames themselves: on unlit frames of a known texture it
+  // scores close to that texture and far above grey, and it is reported with its headroom.
+  std::vector<RealView> frames = MakeVideo(/*lit=*/false);
+  std::vector<RealView> held_out(frames.begin(), frames.begin() + 5);
+  render::Texture grey;
+  grey.width = grey.height = 8;
+  grey.rgb.assign(8 * 8 * 3, 0.5f);
+  TextureCaptureOptions splatting;
+  splatting.texture_size = 512;
+  auto reference = BuildReferenceTexture(*head_, held_out, EvaluationOptions{}, splatting);
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  EXPECT_EQ(reference->width, 512);
+  auto ev = EvaluateTextures(*head_, *truth_, grey, held_out, EvaluationOptions{}, nullptr, &*reference);
+  ASSERT_TRUE(ev.ok()) << ev.status();
+  std::printf("reference: %.1f dB, true texture %.1f dB, grey %.1f dB\n", ev->mean_psnr_reference,
+              ev->mean_psnr_ours, ev->mean_psnr_baseline);
+  ASSERT_TRUE(ev->has_reference);
+  EXPECT_GT(ev->mean_psnr_reference, ev->mean_psnr_baseline + 6.0);
+  EXPECT_GT(ev->mean_psnr_reference, ev->mean_psnr_ours - kReferenceBelowTruthDb);
+  const nlohmann::json j = ev->ToJson();
+  EXPECT_NEAR(j["in_sample_reference"]["headroom_over_baseline_db"].get<double>(),
+              ev->mean_psnr_reference - ev->mean_psnr_baseline, 1e-9);
+  EXPECT_TRUE(j["frames"][0].contains("psnr_reference_db"));
+  // Without a reference the report says nothing about one.
+  auto plain = EvaluateTextures(*head_, *truth_, grey, held_out, EvaluationOptions{});
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  EXPECT_FALSE(plain->ToJson().contains("in_sample_reference"));
+  EXPECT_EQ(BuildReferenceTexture(*head_, {}, EvaluationOptions{}, splatting).status().code(),
+            absl::StatusCode::kFailedPrecondition);
 }
 
 TEST_F(TextureCaptureTest, BadInputIsRejected) {

@@ -132,6 +132,10 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   const std::string key = ctx.output_prefix() + "regressor.pt";
   RETURN_IF_ERROR(ctx.store->Put(key, bytes).status());
   RETURN_IF_ERROR(PutMarkerCalibration(ctx, *calibration, &result));
+  // Its fit on the synthetic training samples: what it reads where the swap is perfect.
+  ctx.Report(0.99, "scoring the synthetic fit");
+  ASSIGN_OR_RETURN(std::vector<regress::Prediction> synth_pred, regressor->Predict(synth_e));
+  ASSIGN_OR_RETURN(regress::LabelErrors fit, regress::CompareToLabels(synth_pred, synth));
   const regress::TrainingReport& r = regressor->report();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -151,6 +155,12 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
          {"expression", r.stage3_expression},
          {"synthetic_hinge", r.stage3_synthetic_hinge},
          {"real_hinge", r.stage3_real_hinge}}},
+       {"synthetic_fit",
+        {{"what", "the regressor on its own synthetic training samples (label terms of the "
+                  "motion evaluation)"},
+         {"pose_mae_deg", fit.pose_mae_deg},
+         {"jaw_open_mae", fit.jaw_open_mae},
+         {"weights_rmse", fit.weights_rmse}}},
        {"marker_calibration", calibration_report},
        {"real_landmark_weight", ro.real_landmark_weight},
        {"training_seconds", r.seconds},

@@ -122,6 +122,9 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_GE(ev["held_out_frames"].get<int>(), 5);
   EXPECT_GT(ev["mean_psnr_baseline_db"].get<double>(), 15.0);  // the fitted head lands on the face
   EXPECT_GT(ev["mean_psnr_ours_db"].get<double>(), 10.0);
+  // With it, the in-sample reference: the scored frames' own pixels, splatted the same way.
+  ASSERT_TRUE(ev.contains("in_sample_reference")) << ev.dump(1);
+  EXPECT_GT(ev["in_sample_reference"]["mean_psnr_db"].get<double>(), 15.0);
 
   // Motion capture on this avatar calibrates the landmark markers on renders of its mesh and
   // texture first (services/motion/head_calibration.h), and that lowers the detector's
@@ -397,6 +400,13 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   auto regress = nlohmann::json::parse(ReadFileOrDie(out.path() + "/g.json"));
   EXPECT_EQ(regress["synthetic_samples"], refine["synthetic_out"]);
   EXPECT_EQ(regress["real_frames_trained"].get<int>() + regress["real_frames_held_out"].get<int>(), 15);
+  // Its fit on its own synthetic samples, in the evaluation's terms (finite, in range).
+  const auto& fit = regress["synthetic_fit"];
+  EXPECT_GE(fit["pose_mae_deg"].get<double>(), 0.0) << regress.dump();
+  EXPECT_LT(fit["pose_mae_deg"].get<double>(), 90.0);
+  EXPECT_GE(fit["jaw_open_mae"].get<double>(), 0.0);
+  EXPECT_LE(fit["jaw_open_mae"].get<double>(), 1.0);
+  EXPECT_LE(fit["weights_rmse"].get<double>(), 1.0);
   ASSERT_TRUE(client->Download(job->job_id(), "solve/report.json", out.path() + "/r.json").ok());
   auto report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/r.json"));
   EXPECT_EQ(report["solver"], "regressor");
