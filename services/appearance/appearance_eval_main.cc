@@ -30,7 +30,6 @@
 #include "services/appearance/appearance_stages.h"
 #include "services/appearance/avatar_head.h"
 #include "services/appearance/evaluation.h"
-#include "services/stage/analysed_frames.h"
 #include "services/stage/stage_io.h"
 #include "services/training/training_stages.h"
 
@@ -73,18 +72,13 @@ absl::StatusOr<nlohmann::json> DeepfakeReference(const AppearanceStageOptions& o
   ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
   ASSIGN_OR_RETURN(auto model, deepfake::DeepfakeModel::Load(*ctx.store, model_key));
   ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
-  ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
-  ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(ctx.store, frames_key));
+  ASSIGN_OR_RETURN(std::vector<RealView> frames, LoadHeldOutViews(ctx, options.evaluation.max_frames));
+  if (frames.empty()) return absl::FailedPreconditionError("the job has no held-out frames");
   face::CropOptions crop_opts;
   crop_opts.size_px = model->options().resolution;
-  std::vector<RealView> frames, reconstructed;
+  std::vector<RealView> reconstructed;
   double crop_psnr = 0;
-  for (const AnalysedFrame* f : set.HeldOut()) {
-    if (static_cast<int>(frames.size()) >= options.evaluation.max_frames) break;
-    RealView v;
-    v.id = f->id;
-    ASSIGN_OR_RETURN(v.image, GetImage(ctx.store, f->frame_key));
-    v.landmarks = f->landmarks;
+  for (const RealView& v : frames) {
     ASSIGN_OR_RETURN(face::AlignedCrop crop, face::MakeAlignedCrop(v.image, v.landmarks, tmpl, crop_opts));
     ASSIGN_OR_RETURN(deepfake::Latents z, model->Encode({crop.image}));
     ASSIGN_OR_RETURN(std::vector<cv::Mat> recon, model->DecodeA(z));
@@ -101,10 +95,8 @@ absl::StatusOr<nlohmann::json> DeepfakeReference(const AppearanceStageOptions& o
     RealView r = v;
     r.image = v.image.clone();
     warped.copyTo(r.image, inside);
-    frames.push_back(std::move(v));
     reconstructed.push_back(std::move(r));
   }
-  if (frames.empty()) return absl::FailedPreconditionError("the job has no held-out frames");
   ASSIGN_OR_RETURN(render::Texture pixels,
                    BuildReferenceTexture(head, frames, options.evaluation, options.texture));
   ASSIGN_OR_RETURN(render::Texture network,

@@ -44,6 +44,9 @@ absl::StatusOr<StageResult> RunTextureStage(const AppearanceStageOptions& option
 absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options,
                                            const StageContext& context);
 
+// The job's held-out frames (analyze.frames' split), at most max_frames, images loaded.
+absl::StatusOr<std::vector<RealView>> LoadHeldOutViews(const StageContext& context, int max_frames);
+
 }  // namespace avatar
 
 #endif  // AVATAR_SERVICES_APPEARANCE_APPEARANCE_STAGES_H_

@@ -26,7 +26,7 @@ struct EvaluationOptions {
   int max_frames = 60;    // evenly spaced subset of the held-out frames
   int supersampling = 2;
   // Also score BuildReferenceTexture's in-sample reference (splats the scored frames: about
-  // 1 s per frame on 2 cores).
+  // 0.5 s per 720p frame on 2 cores: ~30 s for 60 frames).
   bool in_sample_reference = true;
 };
 

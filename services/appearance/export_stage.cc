@@ -59,6 +59,21 @@ absl::StatusOr<cv::Mat> TurntableStrip(const head::HeadMesh& head, const render:
 
 }  // namespace
 
+absl::StatusOr<std::vector<RealView>> LoadHeldOutViews(const StageContext& ctx, int max_frames) {
+  ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
+  ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(ctx.store, frames_key));
+  std::vector<RealView> held_out;
+  for (const AnalysedFrame* f : set.HeldOut()) {
+    if (static_cast<int>(held_out.size()) >= max_frames) break;
+    RealView v;
+    v.id = f->id;
+    ASSIGN_OR_RETURN(v.image, GetImage(ctx.store, f->frame_key));
+    v.landmarks = f->landmarks;
+    held_out.push_back(std::move(v));
+  }
+  return held_out;
+}
+
 absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options,
                                            const StageContext& ctx) {
   ASSIGN_OR_RETURN(std::string texture_key, ctx.Input("texture.texture"));
@@ -87,17 +102,7 @@ absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options
   ctx.Report(0.4, "turntable preview written");
 
   // Held-out evaluation: ours vs the baseline texture on the same geometry and poses.
-  ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
-  ASSIGN_OR_RETURN(AnalysedFrameSet set, ReadAnalysedFrames(ctx.store, frames_key));
-  std::vector<RealView> held_out;
-  for (const AnalysedFrame* f : set.HeldOut()) {
-    if (static_cast<int>(held_out.size()) >= options.evaluation.max_frames) break;
-    RealView v;
-    v.id = f->id;
-    ASSIGN_OR_RETURN(v.image, GetImage(ctx.store, f->frame_key));
-    v.landmarks = f->landmarks;
-    held_out.push_back(std::move(v));
-  }
+  ASSIGN_OR_RETURN(std::vector<RealView> held_out, LoadHeldOutViews(ctx, options.evaluation.max_frames));
   nlohmann::json evaluation;
   if (held_out.empty()) {
     evaluation = {{"skipped", "no held-out frames (holdout_fraction < 0)"}};

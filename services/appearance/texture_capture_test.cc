@@ -174,6 +174,19 @@ class TextureCaptureTest : public ::testing::Test {
     return captured.ok() ? *std::move(captured) : CapturedTexture();
   }
 
+  std::vector<RealView> FirstUnlitFrames(int n) {
+    std::vector<RealView> frames = MakeVideo(/*lit=*/false);
+    frames.resize(std::min<size_t>(frames.size(), n));
+    return frames;
+  }
+
+  static render::Texture GreyTexture() {
+    render::Texture grey;
+    grey.width = grey.height = 8;
+    grey.rgb.assign(8 * 8 * 3, 0.5f);
+    return grey;
+  }
+
   static head::HeadMesh* head_;
   static render::Texture* truth_;
   static deepfake::DeepfakeModel* model_;
@@ -213,11 +226,8 @@ TEST_F(TextureCaptureTest, LitVideoStaysCloseToKnownTexture) {
 TEST_F(TextureCaptureTest, EvaluationPrefersTheTrueTexture) {
   // Rendering the known texture through the fitted poses reproduces the unlit frames far
   // better than a flat grey texture: the evaluation measures what it claims.
-  std::vector<RealView> frames = MakeVideo(/*lit=*/false);
-  std::vector<RealView> held_out(frames.begin(), frames.begin() + 5);
-  render::Texture grey;
-  grey.width = grey.height = 8;
-  grey.rgb.assign(8 * 8 * 3, 0.5f);
+  const std::vector<RealView> held_out = FirstUnlitFrames(5);
+  const render::Texture grey = GreyTexture();
   auto ev = EvaluateTextures(*head_, *truth_, grey, held_out, EvaluationOptions{});
   ASSERT_TRUE(ev.ok()) << ev.status();
   std::printf("evaluation: true texture %.1f dB, grey %.1f dB\n", ev->mean_psnr_ours,
@@ -230,11 +240,8 @@ TEST_F(TextureCaptureTest, EvaluationPrefersTheTrueTexture) {
 TEST_F(TextureCaptureTest, InSampleReferenceComesCloseToTheTrueTexture) {
   // The reference splats the scored frames themselves: on unlit frames of a known texture it
   // scores close to that texture and far above grey, and it is reported with its headroom.
-  std::vector<RealView> frames = MakeVideo(/*lit=*/false);
-  std::vector<RealView> held_out(frames.begin(), frames.begin() + 5);
-  render::Texture grey;
-  grey.width = grey.height = 8;
-  grey.rgb.assign(8 * 8 * 3, 0.5f);
+  const std::vector<RealView> held_out = FirstUnlitFrames(5);
+  const render::Texture grey = GreyTexture();
   TextureCaptureOptions splatting;
   splatting.texture_size = 512;
   auto reference = BuildReferenceTexture(*head_, held_out, EvaluationOptions{}, splatting);
