@@ -293,7 +293,7 @@ absl::Status RunEvaluateAvatar(AvatarClient& client, const std::string& job_id, 
                ev.value("mean_ssim_baseline", 0.0));
   if (ev.contains("in_sample_reference") && ev["in_sample_reference"].is_object()) {
     const nlohmann::json& ref = ev["in_sample_reference"];
-    std::fprintf(term.out, "%-10s %10.2f %8.4f  (the scored frames' own pixels splatted: about the best a texture gets)\n",
+    std::fprintf(term.out, "%-10s %10.2f %8.4f  (the scored frames' own pixels, splatted the same way)\n",
                  "reference", ref.value("mean_psnr_db", 0.0), ref.value("mean_ssim", 0.0));
   }
   std::fprintf(term.out, "gain: %+.2f dB PSNR (goal: +1.5 dB)\n", ev.value("psnr_gain_db", 0.0));

@@ -49,8 +49,8 @@ nlohmann::json EvaluationResult::ToJson() const {
   if (has_reference) {
     j["in_sample_reference"] = {
         {"what", "the scored frames' own pixels splatted through their fitted poses like the "
-                 "baseline's, scored on those same frames: about the best a static texture "
-                 "reaches on this geometry and these poses"},
+                 "baseline's, scored on those same frames: what the splatting makes of perfect "
+                 "data, about what a deepfake whose output were the frame itself would give"},
         {"mean_psnr_db", mean_psnr_reference},
         {"mean_ssim", mean_ssim_reference},
         {"headroom_over_baseline_db", mean_psnr_reference - mean_psnr_baseline}};

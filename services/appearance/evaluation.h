@@ -67,9 +67,8 @@ absl::StatusOr<EvaluationResult> EvaluateTextures(const head::HeadMesh& mesh,
 
 // The in-sample reference: the held-out frames' own pixels splatted through their fitted
 // poses, exactly as the baseline splats its training frames. Scored on those same frames it
-// estimates what a static texture can reach on this geometry and these poses (the per-texel
-// mean of what the frames show); the margin between it and the baseline bounds what any
-// texture, ours included, can gain over the baseline.
+// is what the splatting makes of perfect data (the frames themselves); its margin over the
+// baseline is about what a deepfake whose output were the held-out frame could gain.
 absl::StatusOr<render::Texture> BuildReferenceTexture(const head::HeadMesh& mesh,
                                                       const std::vector<RealView>& held_out,
                                                       const EvaluationOptions& options,
