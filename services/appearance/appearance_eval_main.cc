@@ -64,7 +64,8 @@ namespace {
 // which are no closer to a held-out frame than the network's reconstruction D_R(E(crop)) of
 // that very frame; splatting those reconstructions (composited into the frames) through the
 // fitted poses, exactly like the in-sample reference, scores what a face texture from this
-// network could reach at best. Printed next to the pixel reference and the baseline.
+// network could reach at best. Printed with the baseline's score on the same frames (the
+// pixel reference is the evaluation's in_sample_reference).
 absl::StatusOr<nlohmann::json> DeepfakeReference(const AppearanceStageOptions& options,
                                                  const StageContext& ctx,
                                                  const std::string& baseline_key) {
@@ -97,21 +98,17 @@ absl::StatusOr<nlohmann::json> DeepfakeReference(const AppearanceStageOptions& o
     warped.copyTo(r.image, inside);
     reconstructed.push_back(std::move(r));
   }
-  ASSIGN_OR_RETURN(render::Texture pixels,
-                   BuildReferenceTexture(head, frames, options.evaluation, options.texture));
   ASSIGN_OR_RETURN(render::Texture network,
                    BuildReferenceTexture(head, reconstructed, options.evaluation, options.texture));
   ASSIGN_OR_RETURN(cv::Mat baseline_bgr, GetImage(ctx.store, baseline_key));
   ASSIGN_OR_RETURN(render::Texture baseline, texture::TextureFromBgr8(baseline_bgr));
-  EvaluationOptions eo = options.evaluation;
-  ASSIGN_OR_RETURN(EvaluationResult ev, EvaluateTextures(head, network, baseline, frames, eo, nullptr, &pixels));
+  ASSIGN_OR_RETURN(EvaluationResult ev,
+                   EvaluateTextures(head, network, baseline, frames, options.evaluation));
   return nlohmann::json{{"frames", frames.size()},
                         {"reconstruction_crop_psnr_db", crop_psnr / frames.size()},
                         {"deepfake_reference_psnr_db", ev.mean_psnr_ours},
-                        {"pixel_reference_psnr_db", ev.mean_psnr_reference},
-                        {"baseline_psnr_db", ev.mean_psnr_baseline},
                         {"deepfake_reference_ssim", ev.mean_ssim_ours},
-                        {"pixel_reference_ssim", ev.mean_ssim_reference},
+                        {"baseline_psnr_db", ev.mean_psnr_baseline},
                         {"baseline_ssim", ev.mean_ssim_baseline}};
 }
 
