@@ -13,13 +13,13 @@
 #include <cstdio>
 #include <iostream>
 
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
-#include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
-
 #include "common/deepfake/model.h"
 #include "common/face/aligned_crop.h"
 #include "common/face/head_face_template.h"
