@@ -60,9 +60,10 @@ ABSL_FLAG(bool, deepfake_reference, false,
 namespace avatar {
 namespace {
 
-// The deepfake's ceiling on the scored frames. Ours splats D_R(E(render)), swaps of renders,
-// which are no closer to a held-out frame than the network's reconstruction D_R(E(crop)) of
-// that very frame; splatting those reconstructions (composited into the frames) through the
+// The deepfake's ceiling on the scored frames. Ours splats D_R(E(render)), swaps of renders
+// (they see only a render of the fitted head), which are not expected to come nearer a held-
+// out frame than the network's reconstruction D_R(E(crop)) of that very frame (it sees the
+// frame); splatting those reconstructions (composited into the frames) through the
 // fitted poses, exactly like the in-sample reference, scores what a face texture from this
 // network could reach at best. Printed with the baseline's score on the same frames (the
 // pixel reference is the evaluation's in_sample_reference).
