@@ -99,8 +99,9 @@ absl::StatusOr<nlohmann::json> DeepfakeReference(const AppearanceStageOptions& o
     warped.copyTo(r.image, inside);
     reconstructed.push_back(std::move(r));
   }
+  ASSIGN_OR_RETURN(TextureCaptureOptions splatting, JobTextureOptions(options, ctx));
   ASSIGN_OR_RETURN(render::Texture network,
-                   BuildReferenceTexture(head, reconstructed, options.evaluation, options.texture));
+                   BuildReferenceTexture(head, reconstructed, options.evaluation, splatting));
   ASSIGN_OR_RETURN(cv::Mat baseline_bgr, GetImage(ctx.store, baseline_key));
   ASSIGN_OR_RETURN(render::Texture baseline, texture::TextureFromBgr8(baseline_bgr));
   ASSIGN_OR_RETURN(EvaluationResult ev,

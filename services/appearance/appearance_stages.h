@@ -44,6 +44,11 @@ absl::StatusOr<StageResult> RunTextureStage(const AppearanceStageOptions& option
 absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options,
                                            const StageContext& context);
 
+// options.texture with the job's AvatarOptions overrides (texture_size, texture_views), as
+// the texture stage applies them; INVALID_ARGUMENT when the result is not valid.
+absl::StatusOr<TextureCaptureOptions> JobTextureOptions(const AppearanceStageOptions& options,
+                                                        const StageContext& context);
+
 // The job's held-out frames (analyze.frames' split), at most max_frames, images loaded.
 absl::StatusOr<std::vector<RealView>> LoadHeldOutViews(const StageContext& context, int max_frames);
 

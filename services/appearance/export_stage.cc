@@ -110,8 +110,10 @@ absl::StatusOr<StageResult> RunExportStage(const AppearanceStageOptions& options
     std::optional<render::Texture> reference;
     if (options.evaluation.in_sample_reference) {
       ctx.Report(0.5, absl::StrFormat("in-sample reference from %d held-out frames", held_out.size()));
+      // Splatted exactly as the texture stage splatted the baseline (the job's texture size).
+      ASSIGN_OR_RETURN(TextureCaptureOptions splatting, JobTextureOptions(options, ctx));
       ASSIGN_OR_RETURN(reference, BuildReferenceTexture(head, held_out, options.evaluation,
-                                                        options.texture, ctx.cancel));
+                                                        splatting, ctx.cancel));
     }
     ctx.Report(0.6, absl::StrFormat("scoring %d held-out frames", held_out.size()));
     ASSIGN_OR_RETURN(EvaluationResult ev,

@@ -30,13 +30,19 @@ std::vector<size_t> Even(size_t size, size_t n) {
 
 }  // namespace
 
-absl::StatusOr<StageResult> RunTextureStage(const AppearanceStageOptions& options,
-                                            const StageContext& ctx) {
+absl::StatusOr<TextureCaptureOptions> JobTextureOptions(const AppearanceStageOptions& options,
+                                                        const StageContext& ctx) {
   const v1::AvatarOptions& ao = ctx.request->avatar_options();
   TextureCaptureOptions topts = options.texture;
   if (ao.texture_size() > 0) topts.texture_size = ao.texture_size();
   if (ao.texture_views() > 0) topts.face_views = ao.texture_views();
   RETURN_IF_ERROR(topts.Validate());
+  return topts;
+}
+
+absl::StatusOr<StageResult> RunTextureStage(const AppearanceStageOptions& options,
+                                            const StageContext& ctx) {
+  ASSIGN_OR_RETURN(TextureCaptureOptions topts, JobTextureOptions(options, ctx));
   ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
   ASSIGN_OR_RETURN(std::string turntable_prefix, ctx.Input("turntable.dataset"));
   ASSIGN_OR_RETURN(std::string curated_key, ctx.Input("curate.dataset"));
