@@ -107,6 +107,18 @@ absl::StatusOr<std::unique_ptr<InverseRenderer>> InverseRenderer::Create(
   return ir;
 }
 
+absl::Status InverseRenderer::SetLandmarkAnchor(const LandmarkAnchor& anchor) {
+  for (size_t l = 0; l < objectives_.size(); ++l) {
+    // Level pixel X covers fine pixels [f X, f X + f): fine u is at (u - (f - 1) / 2) / f.
+    const double f = options_.levels[l].downsample;
+    LandmarkAnchor a = anchor;
+    for (Eigen::Vector2d& t : a.target_px) t = (t.array() - 0.5 * (f - 1)) / f;
+    a.scale_px = anchor.scale_px / f;
+    if (auto s = objectives_[l]->SetLandmarkAnchor(a); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
                                                   const render::ImageF* mask,
                                                   const PoseParams& initial_pose,
@@ -181,6 +193,7 @@ absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
   unpack(&pose, &weights);
   if (auto s = finest.Evaluate(pose, weights, false, &eval); !s.ok()) return s;
   result.initial_loss = eval.loss;
+  result.initial_landmark_loss = eval.landmark_loss;
 
   int total_epochs = 0;
   for (const SolveLevel& l : options_.levels) total_epochs += l.epochs;
@@ -231,6 +244,7 @@ absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
   unpack(&result.pose, &result.weights);
   if (auto s = finest.Evaluate(result.pose, result.weights, false, &eval); !s.ok()) return s;
   result.final_loss = eval.loss;
+  result.final_landmark_loss = eval.landmark_loss;
   return result;
 }
 

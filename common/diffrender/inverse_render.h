@@ -52,8 +52,10 @@ struct InverseRenderOptions {
 struct FrameSolve {
   PoseParams pose = PoseParams::Zero();
   Eigen::VectorXf weights;     // kNumArkitShapes, in [0, 1]
-  double initial_loss = 0;     // at the start, finest level
-  double final_loss = 0;       // at the result, finest level
+  double initial_loss = 0;     // at the start, finest level (landmark term included)
+  double final_loss = 0;       // at the result, finest level (landmark term included)
+  double initial_landmark_loss = 0;  // the landmark term alone (0 without an anchor)
+  double final_landmark_loss = 0;
   int iterations = 0;          // gradient evaluations over all levels
 };
 
@@ -66,6 +68,10 @@ class InverseRenderer {
   static absl::StatusOr<std::unique_ptr<InverseRenderer>> Create(
       const rig::Rig& rig, const head::HeadMesh& mesh, const render::Camera& camera,
       const InverseRenderOptions& options = {});
+
+  // Adds the landmark term (seg_objective.h) to every later Solve: the anchor is given in
+  // the camera's pixels and moved to each pyramid level's; weight 0 removes it.
+  absl::Status SetLandmarkAnchor(const LandmarkAnchor& anchor);
 
   // Solves one frame from initial_pose / initial_weights (empty: all zero, the neutral face).
   // target: camera-sized RGB float image (see ImageFromBgr); mask may be null.

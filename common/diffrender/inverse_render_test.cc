@@ -96,6 +96,56 @@ TEST_F(InverseRenderTest, RecoversHardRenderedTarget) {
   SolveAndCheck(*target, "hard target");
 }
 
+// A wrong segmentation target (rendered 12° of yaw and 0.3 jawOpen away from the truth, as a
+// poor deepfake swap would be) with landmarks that are right: without the anchor the solve
+// follows the image away from its (true) start; with it, it stays near the landmarks.
+TEST_F(InverseRenderTest, LandmarkAnchorHoldsAgainstAWrongTarget) {
+  PoseParams wrong_pose = truth_pose_;
+  wrong_pose[1] += 12 * 3.14159265358979323846 / 180;
+  Eigen::VectorXf wrong_w = truth_w_;
+  wrong_w[rig::kJawOpen] += 0.3f;
+  auto target = testing::HardSegRender(*scene_, camera_, wrong_pose, wrong_w, 2);
+  ASSERT_TRUE(target.ok()) << target.status();
+  Eigen::Matrix3Xf shape;
+  ASSERT_TRUE(rig::EvaluateRig(scene_->rig, truth_w_, &shape).ok());
+  const Eigen::Isometry3d cam_from_head = camera_.cam_from_world * WorldFromHead(truth_pose_);
+  LandmarkAnchor anchor;
+  for (const head::SurfacePoint& sp : head::FrontalLandmarks68()) {
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int j = 0; j < 3; ++j) x += sp.weight[j] * shape.col(sp.vertex[j]).cast<double>();
+    anchor.markers.push_back(sp);
+    anchor.target_px.push_back(camera_.ProjectCam(cam_from_head * x));
+  }
+  anchor.scale_px = (anchor.target_px[36] - anchor.target_px[45]).norm();
+  auto solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_);
+  ASSERT_TRUE(solver.ok()) << solver.status();
+  auto free = (*solver)->Solve(*target, nullptr, truth_pose_, truth_w_);
+  ASSERT_TRUE(free.ok()) << free.status();
+  anchor.weight = 100;
+  ASSERT_TRUE((*solver)->SetLandmarkAnchor(anchor).ok());
+  auto held = (*solver)->Solve(*target, nullptr, truth_pose_, truth_w_);
+  ASSERT_TRUE(held.ok()) << held.status();
+  const double free_err = RotationErrorDeg(free->pose, truth_pose_);
+  const double held_err = RotationErrorDeg(held->pose, truth_pose_);
+  std::printf("wrong target: pose error %.2f deg free, %.2f deg anchored; jawOpen %.3f / %.3f "
+              "(truth %.2f); landmark loss %.2e -> %.2e\n",
+              free_err, held_err, free->weights[rig::kJawOpen], held->weights[rig::kJawOpen],
+              truth_w_[rig::kJawOpen], held->initial_landmark_loss, held->final_landmark_loss);
+  EXPECT_EQ(free->initial_landmark_loss, 0);
+  EXPECT_NEAR(held->initial_landmark_loss, 0, 1e-9);  // started at the landmarks' pose
+  EXPECT_GT(free_err, 4.0);  // the image pulls the unanchored solve away
+  EXPECT_LE(held_err, kMaxPoseErrorDeg);
+  EXPECT_LT(std::abs(held->weights[rig::kJawOpen] - truth_w_[rig::kJawOpen]),
+            std::abs(free->weights[rig::kJawOpen] - truth_w_[rig::kJawOpen]));
+  // Weight 0 removes the term again.
+  anchor.weight = 0;
+  ASSERT_TRUE((*solver)->SetLandmarkAnchor(anchor).ok());
+  auto again = (*solver)->Solve(*target, nullptr, truth_pose_, truth_w_);
+  ASSERT_TRUE(again.ok());
+  EXPECT_NEAR(again->final_loss, free->final_loss, 1e-6 * free->final_loss);  // 2-thread sums
+  EXPECT_EQ(again->final_landmark_loss, 0);
+}
+
 TEST_F(InverseRenderTest, CancelAndBadInput) {
   auto solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_);
   ASSERT_TRUE(solver.ok());

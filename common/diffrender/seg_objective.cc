@@ -145,6 +145,46 @@ absl::Status SegObjective::SetTarget(const render::ImageF& target, const render:
   return absl::OkStatus();
 }
 
+absl::Status LandmarkAnchor::Validate(int num_vertices) const {
+  if (!(weight >= 0) || !std::isfinite(weight)) {
+    return absl::InvalidArgumentError("LandmarkAnchor.weight must be finite and >= 0");
+  }
+  if (!(scale_px > 0) || !std::isfinite(scale_px)) {
+    return absl::InvalidArgumentError("LandmarkAnchor.scale_px must be finite and > 0");
+  }
+  const size_t k = markers.size();
+  if (target_px.size() != k || (!offset_constant.empty() && offset_constant.size() != k) ||
+      (!offset_per_jaw_open.empty() && offset_per_jaw_open.size() != k)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "LandmarkAnchor: ", k, " markers need as many targets (got ", target_px.size(),
+        ") and, when given, offsets (got ", offset_constant.size(), " and ",
+        offset_per_jaw_open.size(), ")"));
+  }
+  for (size_t i = 0; i < k; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      const int v = markers[i].vertex[j];
+      if (v < 0 || v >= num_vertices || !std::isfinite(markers[i].weight[j])) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "LandmarkAnchor: marker ", i, " has vertex ", v, " (mesh has ", num_vertices,
+            ") or a non-finite weight"));
+      }
+    }
+    if (!target_px[i].allFinite() ||
+        (!offset_constant.empty() && !offset_constant[i].allFinite()) ||
+        (!offset_per_jaw_open.empty() && !offset_per_jaw_open[i].allFinite())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("LandmarkAnchor: marker ", i, " has a non-finite target or offset"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SegObjective::SetLandmarkAnchor(const LandmarkAnchor& anchor) {
+  if (auto s = anchor.Validate(rig_->num_vertices()); !s.ok()) return s;
+  anchor_ = anchor;
+  return absl::OkStatus();
+}
+
 absl::Status SegObjective::EvaluateShape(const Eigen::VectorXf& weights,
                                          Eigen::Matrix3Xd* shape_head) {
   if (auto s = rig::CheckWeights(weights); !s.ok()) return s;
@@ -195,16 +235,47 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
     }
   }
   out->loss = loss * inv_n;
+  out->landmark_loss = 0;
   out->grad_pose.setZero();
   out->grad_weights.setZero(rig::kNumArkitShapes);
+
+  // Landmark term: marker k at X_head = sum_j b_j S_(v_j) + c_k + jawOpen j_k, projected.
+  const int num_markers = anchor_.weight > 0 ? static_cast<int>(anchor_.markers.size()) : 0;
+  const double jaw_open = std::clamp(static_cast<double>(weights[rig::kJawOpen]), 0.0, 1.0);
+  marker_head_.resize(3, num_markers);
+  marker_grad_cam_.setZero(3, num_markers);  // dL/dX_cam per marker
+  if (num_markers > 0) {
+    const double c = anchor_.weight / (num_markers * anchor_.scale_px * anchor_.scale_px);
+    double lm_loss = 0;
+    for (int k = 0; k < num_markers; ++k) {
+      const head::SurfacePoint& sp = anchor_.markers[k];
+      Eigen::Vector3d x = Eigen::Vector3d::Zero();
+      for (int j = 0; j < 3; ++j) x += static_cast<double>(sp.weight[j]) * shape_.col(sp.vertex[j]);
+      if (!anchor_.offset_constant.empty()) x += anchor_.offset_constant[k];
+      if (!anchor_.offset_per_jaw_open.empty()) x += jaw_open * anchor_.offset_per_jaw_open[k];
+      marker_head_.col(k) = x;
+      const Eigen::Vector3d p = cam_from_head * x;
+      if (p.z() <= 1e-9) continue;  // behind the camera: no pull (the image term governs)
+      const Eigen::Vector2d r = camera_.ProjectCam(p) - anchor_.target_px[k];
+      lm_loss += c * r.squaredNorm();
+      const double iz = 1.0 / p.z();
+      marker_grad_cam_.col(k) << 2 * c * camera_.fx * iz * r.x(), 2 * c * camera_.fy * iz * r.y(),
+          -2 * c * iz * iz * (camera_.fx * p.x() * r.x() + camera_.fy * p.y() * r.y());
+    }
+    out->landmark_loss = lm_loss;
+    out->loss += lm_loss;
+  }
   if (!with_gradient) return absl::OkStatus();
   if (auto s = raster_.Backward(d_image_, &d_cam_); !s.ok()) return s;
 
   // Pose: world = R S + t, cam = Rc world + tc.
   const Eigen::Matrix3d rc = camera_.cam_from_world.linear();
   const Eigen::Matrix3Xd g_world = rc.transpose() * d_cam_;
-  out->grad_pose.tail<3>() = g_world.rowwise().sum();
-  const Eigen::Matrix3d m = g_world * shape_.transpose();  // dL/dR (as a 3 x 3 matrix)
+  const Eigen::Matrix3Xd g_marker_world = rc.transpose() * marker_grad_cam_;
+  out->grad_pose.tail<3>() = g_world.rowwise().sum() + g_marker_world.rowwise().sum();
+  // dL/dR (as a 3 x 3 matrix).
+  const Eigen::Matrix3d m =
+      g_world * shape_.transpose() + g_marker_world * marker_head_.transpose();
   const Eigen::Matrix3d ry = Rot(Eigen::Vector3d::UnitY(), pose[1]);
   const Eigen::Matrix3d rx = Rot(Eigen::Vector3d::UnitX(), pose[0]);
   const Eigen::Matrix3d rz = Rot(Eigen::Vector3d::UnitZ(), pose[2]);
@@ -215,8 +286,22 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
   out->grad_pose[1] = m.cwiseProduct(d_yaw).sum();
   out->grad_pose[2] = m.cwiseProduct(d_roll).sum();
 
-  return WeightGradient(weights, world_from_head.linear().transpose() * g_world,
-                        &out->grad_weights);
+  // Weights: the markers' gradients go to their vertices, and the offsets' jawOpen term.
+  Eigen::Matrix3Xd g_shape = world_from_head.linear().transpose() * g_world;
+  const Eigen::Matrix3Xd g_marker_head = world_from_head.linear().transpose() * g_marker_world;
+  double g_jaw_open = 0;
+  for (int k = 0; k < num_markers; ++k) {
+    const head::SurfacePoint& sp = anchor_.markers[k];
+    for (int j = 0; j < 3; ++j) {
+      g_shape.col(sp.vertex[j]) += static_cast<double>(sp.weight[j]) * g_marker_head.col(k);
+    }
+    if (!anchor_.offset_per_jaw_open.empty()) {  // one-sided at the clamp, as the rig's
+      g_jaw_open += g_marker_head.col(k).dot(anchor_.offset_per_jaw_open[k]);
+    }
+  }
+  if (auto s = WeightGradient(weights, g_shape, &out->grad_weights); !s.ok()) return s;
+  out->grad_weights[rig::kJawOpen] += g_jaw_open;
+  return absl::OkStatus();
 }
 
 absl::Status SegObjective::WeightGradient(const Eigen::VectorXf& weights,

@@ -6,6 +6,7 @@
 #define AVATAR_COMMON_DIFFRENDER_SEG_OBJECTIVE_H_
 
 #include <memory>
+#include <vector>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -16,6 +17,7 @@
 #include "absl/status/statusor.h"
 #include "common/diffrender/soft_raster.h"
 #include "common/head/head_mesh.h"
+#include "common/head/landmarks68.h"
 #include "common/render/camera.h"
 #include "common/render/image.h"
 #include "common/rig/rig.h"
@@ -36,8 +38,28 @@ Eigen::Matrix3Xf SegTriangleColors(const head::HeadMesh& mesh);
 // RGB float image. INVALID_ARGUMENT for an empty image, another type, or non-finite floats.
 absl::StatusOr<render::ImageF> ImageFromBgr(const cv::Mat& bgr);
 
+// An optional landmark term of the objective (the "landmark anchor"), for K markers:
+//   weight / K * sum_k |pi(X_k) - target_px_k|^2 / scale_px^2,
+//   X_k = cam_from_head (sum_j b_kj S(w)_(v_kj) + c_k + jawOpen * j_k),
+// marker k a surface point of the posed rig moved by a head-frame offset linear in jawOpen
+// (a detector calibration: fit::MarkerCalibration's constant c and per_jaw_open j), pi the
+// objective's camera. It keeps a solve where detected landmarks put the face when the
+// segmentation target is wrong in places (a deepfake's swap).
+struct LandmarkAnchor {
+  std::vector<head::SurfacePoint> markers;
+  std::vector<Eigen::Vector2d> target_px;            // one per marker, the camera's pixels
+  std::vector<Eigen::Vector3d> offset_constant;      // empty (zero) or one per marker, metres
+  std::vector<Eigen::Vector3d> offset_per_jaw_open;  // empty (zero) or one per marker
+  double scale_px = 1;  // normaliser, e.g. the targets' inter-ocular distance in pixels
+  double weight = 0;    // 0: no landmark term
+  // INVALID_ARGUMENT for mismatched sizes, a vertex outside [0, num_vertices), non-finite
+  // values, scale_px <= 0 or weight < 0.
+  absl::Status Validate(int num_vertices) const;
+};
+
 struct SegEvaluation {
-  double loss = 0;
+  double loss = 0;           // segmentation term + landmark term
+  double landmark_loss = 0;  // the landmark term alone (0 without an anchor)
   PoseParams grad_pose = PoseParams::Zero();  // dL/dp, units of PoseParams
   Eigen::VectorXd grad_weights;               // dL/dw, kNumArkitShapes entries
   render::ImageF image;                       // F_seg(p, w)
@@ -54,6 +76,9 @@ class SegObjective {
   // target: camera-sized, 3 channels (RGB in [0, 1] like SegTriangleColors). mask (may be
   // null: all ones): 1 channel, non-negative weights, not all zero.
   absl::Status SetTarget(const render::ImageF& target, const render::ImageF* mask = nullptr);
+
+  // Adds the landmark term to every later Evaluate (weight 0 or no markers: removes it).
+  absl::Status SetLandmarkAnchor(const LandmarkAnchor& anchor);
 
   // Loss (and, when with_gradient, its gradients) at pose p and weights w (clamped to
   // [0, 1] as the rig does; the gradient is that of the clamped rig at the clamped point).
@@ -83,10 +108,11 @@ class SegObjective {
   Eigen::VectorXd neutral_;
   render::ImageF target_, mask_;
   double mask_sum_ = 0;
+  LandmarkAnchor anchor_;
   SoftRasterizer raster_;
   // Scratch.
   Eigen::VectorXd pre_skin_;
-  Eigen::Matrix3Xd shape_, cam_points_, d_cam_;
+  Eigen::Matrix3Xd shape_, cam_points_, d_cam_, marker_head_, marker_grad_cam_;
   render::ImageF d_image_;
 };
 

@@ -130,6 +130,102 @@ TEST_F(SegObjectiveTest, DoubleRigMatchesRig) {
   EXPECT_LT((shape - ref.cast<double>()).cwiseAbs().maxCoeff(), kMaxRigDiffM);
 }
 
+// The landmark term alone (smooth, so tight tolerances): the gradient with the anchor minus
+// the gradient without it, against central differences of SegEvaluation::landmark_loss, with
+// head-frame offsets linear in jawOpen (a marker calibration) included.
+TEST_F(SegObjectiveTest, LandmarkAnchorGradientsMatchFiniteDifferences) {
+  constexpr double kLandmarkGradRelTol = 1e-4;
+  const PoseParams pose = PoseFromDegrees(-2, 10, 1, Eigen::Vector3d(0.002, -0.001, 0.004));
+  Eigen::VectorXf w = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  w[rig::kJawOpen] = 0.35f;
+  w[rig::kJawLeft] = 0.15f;
+  w[rig::kMouthSmileLeft] = 0.25f;
+  w[rig::kMouthClose] = 0.1f;
+  LandmarkAnchor anchor;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal;
+  for (const head::SurfacePoint& sp : head::FrontalLandmarks68()) {
+    anchor.markers.push_back(sp);
+    // Targets a few pixels off the plain markers' projections, so residuals are non-zero.
+    anchor.target_px.push_back(Eigen::Vector2d(32 + 6 * normal(rng), 32 + 6 * normal(rng)));
+    anchor.offset_constant.push_back(0.002 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+    anchor.offset_per_jaw_open.push_back(0.004 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+  }
+  anchor.scale_px = 20;
+  anchor.weight = 3;
+
+  SegEvaluation plain, anchored;
+  ASSERT_TRUE(obj_->Evaluate(pose, w, true, &plain).ok());
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(anchor).ok());
+  ASSERT_TRUE(obj_->Evaluate(pose, w, true, &anchored).ok());
+  EXPECT_EQ(plain.landmark_loss, 0);
+  EXPECT_GT(anchored.landmark_loss, 0);
+  EXPECT_NEAR(anchored.loss, plain.loss + anchored.landmark_loss, 1e-12);
+  auto landmark_loss = [&](const PoseParams& p, const Eigen::VectorXf& wk) {
+    SegEvaluation e;
+    EXPECT_TRUE(obj_->Evaluate(p, wk, false, &e).ok());
+    return e.landmark_loss;
+  };
+  for (int i = 0; i < 6; ++i) {
+    const double h = i < 3 ? 1e-5 : 1e-6;
+    PoseParams pp = pose, pm = pose;
+    pp[i] += h;
+    pm[i] -= h;
+    const double fd = (landmark_loss(pp, w) - landmark_loss(pm, w)) / (2 * h);
+    const double analytic = anchored.grad_pose[i] - plain.grad_pose[i];
+    EXPECT_LE(std::abs(analytic - fd), kLandmarkGradRelTol * std::max(std::abs(fd), 1e-3))
+        << "pose " << i << " analytic " << analytic << " fd " << fd;
+    EXPECT_NE(fd, 0.0);
+  }
+  for (int k : {rig::kJawOpen, rig::kJawLeft, rig::kMouthClose, rig::kMouthSmileLeft,
+                rig::kMouthFunnel, rig::kMouthRollLower}) {
+    Eigen::VectorXf wp = w, wm = w;
+    wp[k] += 1e-3f;
+    wm[k] = std::max(0.f, wm[k] - 1e-3f);  // one-sided at 0, as the clamped rig
+    const double fd =
+        (landmark_loss(pose, wp) - landmark_loss(pose, wm)) / (static_cast<double>(wp[k]) - wm[k]);
+    const double analytic = anchored.grad_weights[k] - plain.grad_weights[k];
+    EXPECT_LE(std::abs(analytic - fd), 1e-3 * std::max(std::abs(fd), 1e-3))
+        << rig::ArkitShapeNames()[k] << " analytic " << analytic << " fd " << fd;
+  }
+  // Weight 0 removes the term.
+  anchor.weight = 0;
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(anchor).ok());
+  SegEvaluation off;
+  ASSERT_TRUE(obj_->Evaluate(pose, w, false, &off).ok());
+  EXPECT_EQ(off.landmark_loss, 0);
+  EXPECT_DOUBLE_EQ(off.loss, plain.loss);
+}
+
+TEST_F(SegObjectiveTest, LandmarkAnchorBadInput) {
+  LandmarkAnchor a;
+  a.markers.assign(3, head::SurfacePoint{});
+  a.target_px.assign(2, Eigen::Vector2d::Zero());
+  a.weight = 1;
+  absl::Status s = obj_->SetLandmarkAnchor(a);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("3 markers need as many targets (got 2)"));
+  a.target_px.assign(3, Eigen::Vector2d::Zero());
+  a.markers[1].vertex[2] = scene_->rig.num_vertices();
+  s = obj_->SetLandmarkAnchor(a);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("marker 1 has vertex"));
+  a.markers[1].vertex[2] = 0;
+  a.offset_constant.assign(3, Eigen::Vector3d::Zero());
+  a.offset_constant[2].x() = std::nan("");
+  s = obj_->SetLandmarkAnchor(a);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("marker 2 has a non-finite"));
+  a.offset_constant.clear();
+  a.scale_px = 0;
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("scale_px"));
+  a.scale_px = 1;
+  a.weight = -1;
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("weight"));
+  a.weight = 1;
+  EXPECT_TRUE(obj_->SetLandmarkAnchor(a).ok());
+}
+
 TEST_F(SegObjectiveTest, BadInput) {
   render::ImageF empty;
   absl::Status s = obj_->SetTarget(empty);
