@@ -194,6 +194,7 @@ absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
   if (auto s = finest.Evaluate(pose, weights, false, &eval); !s.ok()) return s;
   result.initial_loss = eval.loss;
   result.initial_landmark_loss = eval.landmark_loss;
+  result.initial_render = eval.image;
 
   int total_epochs = 0;
   for (const SolveLevel& l : options_.levels) total_epochs += l.epochs;

@@ -56,6 +56,7 @@ struct FrameSolve {
   double final_loss = 0;       // at the result, finest level (landmark term included)
   double initial_landmark_loss = 0;  // the landmark term alone (0 without an anchor)
   double final_landmark_loss = 0;
+  render::ImageF initial_render;  // F_seg at the start, finest level (the target's size)
   int iterations = 0;          // gradient evaluations over all levels
 };
 

@@ -55,6 +55,8 @@ class InverseRenderTest : public ::testing::Test {
     std::printf("  eyeBlinkLeft %.3f (truth %.2f)\n", r->weights[rig::kEyeBlinkLeft],
                 truth_w_[rig::kEyeBlinkLeft]);
     EXPECT_LT(r->final_loss, kMaxFinalLossFraction * r->initial_loss);
+  EXPECT_EQ(r->initial_render.width, target.width);
+  EXPECT_EQ(r->initial_render.height, target.height);
     EXPECT_LE(pose_err, kMaxPoseErrorDeg);
     EXPECT_LE(std::abs(r->weights[rig::kJawOpen] - truth_w_[rig::kJawOpen]), kMaxJawOpenError);
     // The smile is only partly identifiable (other mouth shapes move the same corners):

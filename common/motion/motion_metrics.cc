@@ -100,6 +100,58 @@ absl::StatusOr<JitterStats> Jitter(const Performance& performance) {
   return j;
 }
 
+absl::StatusOr<SwapFollowing> MeasureSwapFollowing(const std::vector<render::ImageF>& swaps,
+                                                   const std::vector<render::ImageF>& renders) {
+  if (swaps.empty() || swaps.size() != renders.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("MeasureSwapFollowing: ", swaps.size(),
+                                                   " swaps and ", renders.size(), " renders"));
+  }
+  const render::ImageF& first = swaps[0];
+  for (size_t f = 0; f < swaps.size(); ++f) {
+    for (const render::ImageF* im : {&swaps[f], &renders[f]}) {
+      if (im->width != first.width || im->height != first.height ||
+          im->channels != first.channels || im->empty()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "MeasureSwapFollowing: frame ", f, " is ", im->width, "x", im->height, "x",
+            im->channels, ", frame 0's swap ", first.width, "x", first.height, "x",
+            first.channels));
+      }
+    }
+  }
+  const size_t n = swaps.size(), m = first.data.size();
+  const double inv_n = 1.0 / static_cast<double>(n);
+  std::vector<double> mean_swap(m, 0), mean_render(m, 0);
+  for (size_t f = 0; f < n; ++f) {
+    for (size_t i = 0; i < m; ++i) {
+      mean_swap[i] += swaps[f].data[i] * inv_n;
+      mean_render[i] += renders[f].data[i] * inv_n;
+    }
+  }
+  std::vector<double> var_swap(m, 0), var_render(m, 0);
+  double to_render = 0, to_mean = 0;
+  for (size_t f = 0; f < n; ++f) {
+    for (size_t i = 0; i < m; ++i) {
+      const double ds = swaps[f].data[i] - mean_swap[i];
+      const double dr = renders[f].data[i] - mean_render[i];
+      const double d = static_cast<double>(swaps[f].data[i]) - renders[f].data[i];
+      var_swap[i] += ds * ds * inv_n;
+      var_render[i] += dr * dr * inv_n;
+      to_render += d * d;
+      to_mean += ds * ds;
+    }
+  }
+  SwapFollowing out;
+  out.frames = static_cast<int>(n);
+  for (size_t i = 0; i < m; ++i) {
+    out.swap_spread += std::sqrt(var_swap[i]) / static_cast<double>(m);
+    out.render_spread += std::sqrt(var_render[i]) / static_cast<double>(m);
+  }
+  const double pixels = static_cast<double>(n) * first.width * first.height;
+  out.swap_to_render_mse = to_render / pixels;
+  out.swap_to_mean_swap_mse = to_mean / pixels;
+  return out;
+}
+
 Eigen::Isometry3d CamFromHeadOfPose(const FrameSolve& f) {
   constexpr double kDegToRad = M_PI / 180.0;
   Eigen::Isometry3d parent_from_head = Eigen::Isometry3d::Identity();

@@ -16,6 +16,7 @@
 #include "common/head/head_mesh.h"
 #include "common/head/landmarks68.h"
 #include "common/motion/performance.h"
+#include "common/render/image.h"
 #include "common/rig/rig.h"
 
 namespace avatar::motion {
@@ -61,6 +62,25 @@ struct JitterStats {
 // Zero pairs (all zeros) when no two consecutive frames have a face. INVALID_ARGUMENT when
 // the performance fails Validate().
 absl::StatusOr<JitterStats> Jitter(const Performance& performance);
+
+// How far a segmentation swap D_S(E(crop)) follows its input over a clip (issue #7's
+// inverse rendering and regressor read it): swaps[i] and renders[i] are frame i's swap and
+// the T_seg render of that frame's reference solve (e.g. the landmark solve), all the same
+// size and channel count, in the same aligned crop.
+struct SwapFollowing {
+  int frames = 0;
+  // Per-pixel standard deviation across frames, mean over pixels and channels.
+  double swap_spread = 0;
+  double render_spread = 0;
+  // Mean over frames and pixels of |swap - its frame's render|^2 (channels summed), and of
+  // |swap - mean swap|^2. A swap that ignores its input varies less than the renders and sits
+  // nearer the mean swap than its own frame's render.
+  double swap_to_render_mse = 0;
+  double swap_to_mean_swap_mse = 0;
+};
+// INVALID_ARGUMENT for no frames, unequal counts, or images of different sizes.
+absl::StatusOr<SwapFollowing> MeasureSwapFollowing(const std::vector<render::ImageF>& swaps,
+                                                   const std::vector<render::ImageF>& renders);
 
 // cam_from_head of a performance pose for a frontal camera (x right, y down, looking down
 // +Z): diag(1, -1, -1) * parent_from_head. Same as services/motion CameraFromPose, which the

@@ -124,6 +124,43 @@ TEST(JitterTest, MeasuresFrameToFrameChangeOverFaceFrames) {
   EXPECT_EQ(j->angle_change_deg, 0);
 }
 
+// Two-pixel, one-channel images with hand-computed figures.
+render::ImageF Pixels(float a, float b) {
+  render::ImageF im(2, 1, 1);
+  im.data = {a, b};
+  return im;
+}
+
+TEST(MeasureSwapFollowingTest, ASwapThatFollowsAndOneThatIgnoresItsInput) {
+  const std::vector<render::ImageF> renders = {Pixels(0, 1), Pixels(1, 0)};
+  // Follows exactly: same spread, zero distance to its frame's render.
+  auto follows = MeasureSwapFollowing(renders, renders);
+  ASSERT_TRUE(follows.ok()) << follows.status();
+  EXPECT_EQ(follows->frames, 2);
+  EXPECT_DOUBLE_EQ(follows->swap_spread, 0.5);  // each pixel is 0 or 1: std 0.5
+  EXPECT_DOUBLE_EQ(follows->render_spread, 0.5);
+  EXPECT_DOUBLE_EQ(follows->swap_to_render_mse, 0.0);
+  EXPECT_DOUBLE_EQ(follows->swap_to_mean_swap_mse, 0.25);
+  // The same image whatever the frame: no spread, on the mean, far from each render.
+  auto ignores = MeasureSwapFollowing({Pixels(0.5f, 0.5f), Pixels(0.5f, 0.5f)}, renders);
+  ASSERT_TRUE(ignores.ok());
+  EXPECT_DOUBLE_EQ(ignores->swap_spread, 0.0);
+  EXPECT_DOUBLE_EQ(ignores->render_spread, 0.5);
+  EXPECT_DOUBLE_EQ(ignores->swap_to_render_mse, 0.25);
+  EXPECT_DOUBLE_EQ(ignores->swap_to_mean_swap_mse, 0.0);
+}
+
+TEST(MeasureSwapFollowingTest, RejectsMismatchedInput) {
+  EXPECT_EQ(MeasureSwapFollowing({}, {}).status().code(), absl::StatusCode::kInvalidArgument);
+  auto counts = MeasureSwapFollowing({Pixels(0, 0)}, {Pixels(0, 0), Pixels(1, 1)});
+  EXPECT_EQ(counts.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(counts.status().message(), ::testing::HasSubstr("1 swaps and 2 renders"));
+  auto sizes = MeasureSwapFollowing({Pixels(0, 0), render::ImageF(3, 1, 1)},
+                                    {Pixels(0, 0), Pixels(1, 1)});
+  EXPECT_EQ(sizes.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(sizes.status().message(), ::testing::HasSubstr("frame 1 is 3x1x1"));
+}
+
 TEST(CamFromHeadOfPoseTest, MatchesTheRigPoseSeenByAFrontalCamera) {
   FrameSolve f;
   f.pitch_deg = 8;

@@ -328,6 +328,12 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
     return absl::InvalidArgumentError(absl::StrCat(
         "marker_calibration_renders must be -1 (off), 0 (default) or 1..2000, got ", calib));
   }
+  const double irw = request.options().inverse_rendering_landmark_weight();
+  if (!(irw == -1 || (irw >= 0 && irw <= 10000))) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "inverse_rendering_landmark_weight must be -1 (off), 0 (default) or in (0, 10000], got ",
+        irw));
+  }
   v1::JobRecordData data;
   v1::Job* job = data.mutable_job();
   job->set_kind(v1::TRACK_MOTION);

@@ -13,7 +13,7 @@
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
-//                [--probe_embeddings]
+//                [--probe_embeddings] [--ir_landmark_weight=W]
 //                --out=performance.json
 #include <cstdio>
 #include <fstream>
@@ -69,6 +69,9 @@ ABSL_FLAG(double, train_dssim_weight, -1, "with --retrain_steps: DSSIM weight of
 ABSL_FLAG(double, train_priority_weight, -1,
           "with --retrain_steps: weight of the eyes-and-mouth priority L1");
 ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
+ABSL_FLAG(double, ir_landmark_weight, -1,
+          "with --solver=inverse-rendering: the landmark term's weight "
+          "(MotionStageOptions.inverse_rendering_landmark_weight; < 0 keeps the default)");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
@@ -169,6 +172,9 @@ absl::Status Run() {
   if (absl::GetFlag(FLAGS_real_landmark_weight) >= 0) {
     ro.real_landmark_weight = absl::GetFlag(FLAGS_real_landmark_weight);
     options.calibrated_real_landmark_weight = ro.real_landmark_weight;
+  }
+  if (absl::GetFlag(FLAGS_ir_landmark_weight) >= 0) {
+    options.inverse_rendering_landmark_weight = absl::GetFlag(FLAGS_ir_landmark_weight);
   }
 
   // The stage inputs as the coordinator passes them, from the storage layout.

@@ -84,10 +84,40 @@ render::Camera CropCamera(const cv::Mat& frame, const face::Similarity2d& image_
   return cam;
 }
 
-absl::StatusOr<diffrender::FrameSolve> RefineByInverseRendering(
-    const MotionStageOptions& options, const MotionHead& head,
+// Inverse rendering's landmark term for one frame: the landmark solve's markers (its picked
+// jaw line) with its marker calibration, pulled toward the detected landmarks in the crop's
+// pixels, normalised by their inter-ocular distance there.
+diffrender::LandmarkAnchor CropLandmarkAnchor(const fit::ExpressionFitOptions& fit_options,
+                                              const fit::ExpressionFit& fitted,
+                                              const fit::Landmarks68& landmarks,
+                                              const face::Similarity2d& image_from_crop,
+                                              double weight) {
+  const fit::Landmarks68 in_crop = face::LandmarksInCrop(landmarks, image_from_crop);
+  diffrender::LandmarkAnchor anchor;
+  anchor.weight = weight;
+  anchor.scale_px = std::max(1e-6, fit::InterOcularPx(in_crop));
+  const bool calibrated = !fit_options.calibration.IsZero();
+  for (int k : fit_options.rigid.landmarks) {
+    anchor.markers.push_back(fitted.pose.markers[k]);
+    anchor.target_px.push_back(in_crop[k]);
+    if (calibrated) {
+      anchor.offset_constant.push_back(fit_options.calibration.constant[k]);
+      anchor.offset_per_jaw_open.push_back(fit_options.calibration.per_jaw_open[k]);
+    }
+  }
+  return anchor;
+}
+
+struct InverseRenderingFrame {
+  diffrender::FrameSolve solve;  // its initial_render: the T_seg render at the landmark solve
+  render::ImageF swap;           // the target D_S(E(crop)), RGB in [0, 1]
+};
+
+absl::StatusOr<InverseRenderingFrame> RefineByInverseRendering(
+    const MotionStageOptions& options, const StageContext& ctx, const MotionHead& head,
     const deepfake::DeepfakeModel& model, const face::FaceTemplate& tmpl, const cv::Mat& frame,
-    const fit::Landmarks68& landmarks, const motion::FrameSolve& start) {
+    const fit::Landmarks68& landmarks, const fit::ExpressionFitOptions& fit_options,
+    const fit::ExpressionFit& fitted, const motion::FrameSolve& start) {
   face::CropOptions co;
   co.size_px = model.options().resolution;
   ASSIGN_OR_RETURN(face::AlignedCrop crop, face::MakeAlignedCrop(frame, landmarks, tmpl, co));
@@ -97,11 +127,19 @@ absl::StatusOr<diffrender::FrameSolve> RefineByInverseRendering(
                                         options.landmark_fit.rigid.fov_x_deg);
   ASSIGN_OR_RETURN(auto solver, diffrender::InverseRenderer::Create(head.rig, head.mesh, cam,
                                                                     options.inverse_rendering));
+  if (const double w = InverseRenderingLandmarkWeight(options, *ctx.request); w > 0) {
+    RETURN_IF_ERROR(solver->SetLandmarkAnchor(
+        CropLandmarkAnchor(fit_options, fitted, landmarks, crop.image_from_crop, w)));
+  }
   const Eigen::VectorXf w0 = Eigen::Map<const Eigen::VectorXf>(start.weights.data(), start.weights.size());
-  return solver->Solve(target, nullptr,
-                       diffrender::PoseFromDegrees(start.pitch_deg, start.yaw_deg, start.roll_deg,
-                                                   start.translation_m),
-                       w0);
+  InverseRenderingFrame out;
+  ASSIGN_OR_RETURN(out.solve,
+                   solver->Solve(target, nullptr,
+                                 diffrender::PoseFromDegrees(start.pitch_deg, start.yaw_deg,
+                                                             start.roll_deg, start.translation_m),
+                                 w0));
+  out.swap = std::move(target);
+  return out;
 }
 
 void ApplyInverseRendering(const diffrender::FrameSolve& ir, motion::FrameSolve* fs) {
@@ -271,6 +309,13 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
 
 }  // namespace
 
+double InverseRenderingLandmarkWeight(const MotionStageOptions& options,
+                                      const v1::StageRequest& request) {
+  const double requested = request.motion_options().inverse_rendering_landmark_weight();
+  if (requested == 0) return options.inverse_rendering_landmark_weight;
+  return std::max(0.0, requested);
+}
+
 std::string EffectiveSolver(const v1::StageRequest& request) {
   const std::string& s = request.motion_options().solver();
   return s.empty() ? "regressor" : s;
@@ -406,6 +451,8 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
     perf.solver = "inverse-rendering";
   }
   double ir_loss_before = 0, ir_loss_after = 0;
+  double ir_landmark_loss_before = 0, ir_landmark_loss_after = 0;
+  std::vector<render::ImageF> ir_swaps, ir_start_renders;  // for the report's swap measure
   int ir_improved = 0;
   std::optional<Eigen::Isometry3d> last_pose;
   std::optional<Eigen::VectorXf> last_weights;
@@ -433,17 +480,25 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
         ++found;
         if (seg_model != nullptr) {
           ASSIGN_OR_RETURN(cv::Mat frame, media::LoadFrame(ctx.store, fe));
-          ASSIGN_OR_RETURN(diffrender::FrameSolve ir,
-                           RefineByInverseRendering(options, head, *seg_model, *tmpl, frame, lm, fs));
-          // Keep the landmark solve where inverse rendering did not lower the loss.
-          ir_loss_before += ir.initial_loss;
+          ASSIGN_OR_RETURN(InverseRenderingFrame irf,
+                           RefineByInverseRendering(options, ctx, head, *seg_model, *tmpl, frame, lm,
+                                                    fit_options, *fitted, fs));
+          const diffrender::FrameSolve& ir = irf.solve;
+          // Keep the landmark solve where inverse rendering did not lower its loss (image
+          // term + landmark term); the report has the image term alone.
+          ir_loss_before += ir.initial_loss - ir.initial_landmark_loss;
+          ir_landmark_loss_before += ir.initial_landmark_loss;
           if (ir.final_loss < ir.initial_loss) {
             ApplyInverseRendering(ir, &fs);
-            ir_loss_after += ir.final_loss;
+            ir_loss_after += ir.final_loss - ir.final_landmark_loss;
+            ir_landmark_loss_after += ir.final_landmark_loss;
             ++ir_improved;
           } else {
-            ir_loss_after += ir.initial_loss;
+            ir_loss_after += ir.initial_loss - ir.initial_landmark_loss;
+            ir_landmark_loss_after += ir.initial_landmark_loss;
           }
+          ir_swaps.push_back(std::move(irf.swap));
+          ir_start_renders.push_back(std::move(irf.solve.initial_render));
         }
       }
     }
@@ -461,13 +516,28 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   if (found == 0) {
     return absl::FailedPreconditionError(absl::StrCat("no face to track in ", n, " frames"));
   }
+  json swap_report = json::object();
+  if (!ir_swaps.empty()) {
+    ASSIGN_OR_RETURN(const motion::SwapFollowing sw,
+                     motion::MeasureSwapFollowing(ir_swaps, ir_start_renders));
+    swap_report = {{"frames", sw.frames},
+                   {"swap_spread", sw.swap_spread},
+                   {"start_render_spread", sw.render_spread},
+                   {"swap_to_start_render_mse", sw.swap_to_render_mse},
+                   {"swap_to_mean_swap_mse", sw.swap_to_mean_swap_mse}};
+  }
   return WriteSolve(options, ctx, head, manifest, std::move(perf),
                     {{"frames", n},
                      {"frames_with_face", found},
                      {"mean_fit_rms_iod", rms_sum / found},
                      {"mean_seg_loss_before", seg_model ? ir_loss_before / found : 0.0},
                      {"mean_seg_loss_after", seg_model ? ir_loss_after / found : 0.0},
+                     {"mean_landmark_loss_before", seg_model ? ir_landmark_loss_before / found : 0.0},
+                     {"mean_landmark_loss_after", seg_model ? ir_landmark_loss_after / found : 0.0},
+                     {"inverse_rendering_landmark_weight",
+                      seg_model ? InverseRenderingLandmarkWeight(options, *ctx.request) : 0.0},
                      {"frames_refined_by_inverse_rendering", ir_improved},
+                     {"segmentation_swap", swap_report},
                      {"marker_calibration", calibration_report}},
                     fit_options.calibration.IsZero() ? nullptr : &fit_options.calibration);
 }

@@ -36,6 +36,14 @@ struct MotionStageOptions {
     return o;
   }();
   diffrender::InverseRenderOptions inverse_rendering;
+  // Weight of inverse rendering's landmark term (diffrender::LandmarkAnchor: the landmark
+  // solve's calibrated markers against the detected landmarks, normalised by the
+  // inter-ocular distance) against its image term; 0: the image term alone (METHOD.md §8 as
+  // written). Where the segmentation deepfake's swap is wrong, the image term alone walks
+  // away from a good landmark solve: on two synthetic avatar clips pose MAE 9.9° / 4.4° with
+  // the image alone, 0.90° / 1.37° at 1000 (chosen on the second clip among 10, 100, 1000;
+  // docs/PERFORMANCE.md "Inverse rendering with a landmark term").
+  double inverse_rendering_landmark_weight = 1000;
   fit::ExpressionFitOptions landmark_fit;
   // Calibrates landmark_fit's markers to dlib on renders of the avatar (its mesh and texture)
   // before the landmark solves (solve, refine's gap solves); the template head has no
@@ -75,6 +83,10 @@ bool IsRegressHeldOut(int usable_index, int every);
 
 // The job's solver name with the default applied ("regressor").
 std::string EffectiveSolver(const v1::StageRequest& request);
+// The landmark term's weight for inverse rendering: the request's
+// MotionOptions.inverse_rendering_landmark_weight (0: options' default; -1: none, 0 returned).
+double InverseRenderingLandmarkWeight(const MotionStageOptions& options,
+                                      const v1::StageRequest& request);
 // Whether this build can run the named solver.
 bool SolverAvailable(const std::string& solver);
 

@@ -2,6 +2,7 @@
 // that nothing is left behind (no partial object, no upload session, no orphan job).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <random>
 
@@ -225,6 +226,16 @@ TEST_F(BadInputTest, BadJobRequestsCreateNoJob) {
   EXPECT_NE(badcalib.status().message().find("marker_calibration_renders must be -1 (off)"),
             std::string::npos)
       << badcalib.status();
+  for (double w : {-0.5, 20000.0, std::nan("")}) {
+    v1::MotionOptions irw;
+    irw.set_solver("inverse-rendering");
+    irw.set_inverse_rendering_landmark_weight(w);
+    auto badirw = client_->TrackMotion(video->video_id(), "", irw);
+    EXPECT_EQ(badirw.status().code(), absl::StatusCode::kInvalidArgument) << w;
+    EXPECT_NE(badirw.status().message().find("inverse_rendering_landmark_weight must be -1 (off)"),
+              std::string::npos)
+        << badirw.status();
+  }
   auto badavatar = client_->TrackMotion(video->video_id(), "avt_0123456789abcdef", {});
   EXPECT_EQ(badavatar.status().code(), absl::StatusCode::kNotFound);
   auto jobs = client_->ListJobs();

@@ -358,12 +358,34 @@ TEST(PlatformTest, TrackMotionWithInverseRendering) {
   EXPECT_EQ(report["solver"], "inverse-rendering");
   EXPECT_EQ(report["frames"], 6);  // 3 s at 2 fps
   EXPECT_EQ(report["frames_with_face"], 6);
-  // The solver descends on the segmentation loss from the landmark start.
-  EXPECT_LE(report["mean_seg_loss_after"].get<double>(), report["mean_seg_loss_before"].get<double>());
+  // The solver descends on its loss (image term + landmark term) from the landmark start,
+  // and the landmark term was on (the default weight) and measured.
+  EXPECT_LE(report["mean_seg_loss_after"].get<double>() + report["mean_landmark_loss_after"].get<double>(),
+            report["mean_seg_loss_before"].get<double>() + report["mean_landmark_loss_before"].get<double>());
+  EXPECT_GT(report["inverse_rendering_landmark_weight"].get<double>(), 0);
+  EXPECT_GT(report["mean_landmark_loss_before"].get<double>(), 0);
+  // How far the swap follows its input, over the solved frames.
+  EXPECT_EQ(report["segmentation_swap"]["frames"], 6);
+  EXPECT_GT(report["segmentation_swap"]["start_render_spread"].get<double>(), 0);
+  EXPECT_GT(report["segmentation_swap"]["swap_to_start_render_mse"].get<double>(), 0);
   ASSERT_TRUE(client->Download(job->job_id(), "performance.glb", out.path() + "/p.glb").ok());
   auto vr = gltf::RunGltfValidator(out.path() + "/p.glb");
   ASSERT_TRUE(vr.ok()) << vr.status();
   EXPECT_EQ((*vr)["issues"]["numErrors"], 0);
+
+  // -1 turns the landmark term off: the image term alone, as the paper's §8.
+  mo.set_inverse_rendering_landmark_weight(-1);
+  auto off = client->TrackMotion(video->video_id(), "", mo);
+  ASSERT_TRUE(off.ok()) << off.status();
+  auto off_done = client->Wait(off->job_id());
+  ASSERT_TRUE(off_done.ok());
+  ASSERT_EQ(off_done->state(), v1::SUCCEEDED) << off_done->DebugString();
+  ASSERT_TRUE(client->Download(off->job_id(), "solve/report.json", out.path() + "/off.json").ok());
+  auto off_report = nlohmann::json::parse(ReadFileOrDie(out.path() + "/off.json"));
+  EXPECT_EQ(off_report["inverse_rendering_landmark_weight"].get<double>(), 0);
+  EXPECT_EQ(off_report["mean_landmark_loss_before"].get<double>(), 0);
+  EXPECT_LE(off_report["mean_seg_loss_after"].get<double>(),
+            off_report["mean_seg_loss_before"].get<double>());
 }
 
 // The default solver (the learned regressor) end to end, sized so it runs in seconds: the
