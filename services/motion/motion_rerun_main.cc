@@ -71,7 +71,8 @@ ABSL_FLAG(double, train_priority_weight, -1,
 ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
 ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
-          "(MotionStageOptions.inverse_rendering_landmark_weight; < 0 keeps the default)");
+          "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
+          "keeps the default)");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
