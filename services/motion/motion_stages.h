@@ -5,7 +5,7 @@
 // Face CSV, JSON curves, preview MP4). Solvers: "regressor" (default: MLPs on
 // e = E(D_S(E(crop)))), "inverse-rendering" (METHOD.md §8: the segmentation deepfake
 // D_S(E(I)) of each frame's aligned crop, matched by the differentiable T_seg render from
-// the landmark solve) and "landmarks" (pose + weights fitted to the 68 landmarks;
+// the landmark solve, with a landmark term that keeps it near the detected landmarks) and "landmarks" (pose + weights fitted to the 68 landmarks;
 // synth-dataset, train and regress are skipped).
 #ifndef AVATAR_SERVICES_MOTION_MOTION_STAGES_H_
 #define AVATAR_SERVICES_MOTION_MOTION_STAGES_H_
