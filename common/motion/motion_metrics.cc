@@ -100,56 +100,66 @@ absl::StatusOr<JitterStats> Jitter(const Performance& performance) {
   return j;
 }
 
+absl::Status SwapFollowingMeter::Add(const render::ImageF& swap, const render::ImageF& render) {
+  if (frames_ == 0 && !swap.empty()) {
+    width_ = swap.width;
+    height_ = swap.height;
+    channels_ = swap.channels;
+    const size_t m = swap.data.size();
+    mean_swap_.assign(m, 0);
+    m2_swap_.assign(m, 0);
+    mean_render_.assign(m, 0);
+    m2_render_.assign(m, 0);
+  }
+  for (const render::ImageF* im : {&swap, &render}) {
+    if (im->empty() || im->width != width_ || im->height != height_ ||
+        im->channels != channels_) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "MeasureSwapFollowing: frame ", frames_, " is ", im->width, "x", im->height, "x",
+          im->channels, ", frame 0's swap ", width_, "x", height_, "x", channels_));
+    }
+  }
+  ++frames_;
+  const double inv = 1.0 / frames_;
+  for (size_t i = 0; i < mean_swap_.size(); ++i) {
+    const double s = swap.data[i], r = render.data[i];
+    const double ds = s - mean_swap_[i], dr = r - mean_render_[i];
+    mean_swap_[i] += ds * inv;
+    mean_render_[i] += dr * inv;
+    m2_swap_[i] += ds * (s - mean_swap_[i]);
+    m2_render_[i] += dr * (r - mean_render_[i]);
+    to_render_ += (s - r) * (s - r);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<SwapFollowing> SwapFollowingMeter::Result() const {
+  if (frames_ == 0) return absl::InvalidArgumentError("MeasureSwapFollowing: no frames");
+  SwapFollowing out;
+  out.frames = frames_;
+  const size_t m = mean_swap_.size();
+  double m2_swap_sum = 0;
+  for (size_t i = 0; i < m; ++i) {
+    out.swap_spread += std::sqrt(m2_swap_[i] / frames_) / static_cast<double>(m);
+    out.render_spread += std::sqrt(m2_render_[i] / frames_) / static_cast<double>(m);
+    m2_swap_sum += m2_swap_[i];
+  }
+  // Sum over frames of |swap - mean swap|^2 is the swaps' summed M2.
+  const double pixels = static_cast<double>(frames_) * width_ * height_;
+  out.swap_to_render_mse = to_render_ / pixels;
+  out.swap_to_mean_swap_mse = m2_swap_sum / pixels;
+  return out;
+}
+
 absl::StatusOr<SwapFollowing> MeasureSwapFollowing(const std::vector<render::ImageF>& swaps,
                                                    const std::vector<render::ImageF>& renders) {
   if (swaps.empty() || swaps.size() != renders.size()) {
     return absl::InvalidArgumentError(absl::StrCat("MeasureSwapFollowing: ", swaps.size(),
                                                    " swaps and ", renders.size(), " renders"));
   }
-  const render::ImageF& first = swaps[0];
-  for (size_t f = 0; f < swaps.size(); ++f) {
-    for (const render::ImageF* im : {&swaps[f], &renders[f]}) {
-      if (im->width != first.width || im->height != first.height ||
-          im->channels != first.channels || im->empty()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "MeasureSwapFollowing: frame ", f, " is ", im->width, "x", im->height, "x",
-            im->channels, ", frame 0's swap ", first.width, "x", first.height, "x",
-            first.channels));
-      }
-    }
-  }
-  const size_t n = swaps.size(), m = first.data.size();
-  const double inv_n = 1.0 / static_cast<double>(n);
-  std::vector<double> mean_swap(m, 0), mean_render(m, 0);
-  for (size_t f = 0; f < n; ++f) {
-    for (size_t i = 0; i < m; ++i) {
-      mean_swap[i] += swaps[f].data[i] * inv_n;
-      mean_render[i] += renders[f].data[i] * inv_n;
-    }
-  }
-  std::vector<double> var_swap(m, 0), var_render(m, 0);
-  double to_render = 0, to_mean = 0;
-  for (size_t f = 0; f < n; ++f) {
-    for (size_t i = 0; i < m; ++i) {
-      const double ds = swaps[f].data[i] - mean_swap[i];
-      const double dr = renders[f].data[i] - mean_render[i];
-      const double d = static_cast<double>(swaps[f].data[i]) - renders[f].data[i];
-      var_swap[i] += ds * ds * inv_n;
-      var_render[i] += dr * dr * inv_n;
-      to_render += d * d;
-      to_mean += ds * ds;
-    }
-  }
-  SwapFollowing out;
-  out.frames = static_cast<int>(n);
-  for (size_t i = 0; i < m; ++i) {
-    out.swap_spread += std::sqrt(var_swap[i]) / static_cast<double>(m);
-    out.render_spread += std::sqrt(var_render[i]) / static_cast<double>(m);
-  }
-  const double pixels = static_cast<double>(n) * first.width * first.height;
-  out.swap_to_render_mse = to_render / pixels;
-  out.swap_to_mean_swap_mse = to_mean / pixels;
-  return out;
+  SwapFollowingMeter meter;
+  for (size_t f = 0; f < swaps.size(); ++f) RETURN_IF_ERROR(meter.Add(swaps[f], renders[f]));
+  return meter.Result();
 }
 
 Eigen::Isometry3d CamFromHeadOfPose(const FrameSolve& f) {

@@ -78,7 +78,24 @@ struct SwapFollowing {
   double swap_to_render_mse = 0;
   double swap_to_mean_swap_mse = 0;
 };
-// INVALID_ARGUMENT for no frames, unequal counts, or images of different sizes.
+// Accumulates SwapFollowing one frame at a time (per-pixel running mean and variance), so a
+// long clip needs memory for one image, not for all of them.
+class SwapFollowingMeter {
+ public:
+  // INVALID_ARGUMENT for an empty image, or one whose size differs from the first swap's;
+  // `frame` (the count so far) names it in the message.
+  absl::Status Add(const render::ImageF& swap, const render::ImageF& render);
+  // INVALID_ARGUMENT before the first Add.
+  absl::StatusOr<SwapFollowing> Result() const;
+
+ private:
+  int frames_ = 0;
+  int width_ = 0, height_ = 0, channels_ = 0;
+  std::vector<double> mean_swap_, m2_swap_, mean_render_, m2_render_;  // Welford, per value
+  double to_render_ = 0;  // sum of |swap - render|^2
+};
+// The same over whole vectors. INVALID_ARGUMENT for no frames, unequal counts, or images of
+// different sizes.
 absl::StatusOr<SwapFollowing> MeasureSwapFollowing(const std::vector<render::ImageF>& swaps,
                                                    const std::vector<render::ImageF>& renders);
 

@@ -452,7 +452,7 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
   }
   double ir_loss_before = 0, ir_loss_after = 0;
   double ir_landmark_loss_before = 0, ir_landmark_loss_after = 0;
-  std::vector<render::ImageF> ir_swaps, ir_start_renders;  // for the report's swap measure
+  motion::SwapFollowingMeter swap_meter;  // for the report's swap measure
   int ir_improved = 0;
   std::optional<Eigen::Isometry3d> last_pose;
   std::optional<Eigen::VectorXf> last_weights;
@@ -485,20 +485,19 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
                                                     fit_options, *fitted, fs));
           const diffrender::FrameSolve& ir = irf.solve;
           // Keep the landmark solve where inverse rendering did not lower its loss (image
-          // term + landmark term); the report has the image term alone.
+          // term + landmark term); the report has the two terms apart.
+          const bool improved = ir.final_loss < ir.initial_loss;
+          if (improved) {
+            ApplyInverseRendering(ir, &fs);
+            ++ir_improved;
+          }
+          const double kept = improved ? ir.final_loss : ir.initial_loss;
+          const double kept_landmark = improved ? ir.final_landmark_loss : ir.initial_landmark_loss;
           ir_loss_before += ir.initial_loss - ir.initial_landmark_loss;
           ir_landmark_loss_before += ir.initial_landmark_loss;
-          if (ir.final_loss < ir.initial_loss) {
-            ApplyInverseRendering(ir, &fs);
-            ir_loss_after += ir.final_loss - ir.final_landmark_loss;
-            ir_landmark_loss_after += ir.final_landmark_loss;
-            ++ir_improved;
-          } else {
-            ir_loss_after += ir.initial_loss - ir.initial_landmark_loss;
-            ir_landmark_loss_after += ir.initial_landmark_loss;
-          }
-          ir_swaps.push_back(std::move(irf.swap));
-          ir_start_renders.push_back(std::move(irf.solve.initial_render));
+          ir_loss_after += kept - kept_landmark;
+          ir_landmark_loss_after += kept_landmark;
+          RETURN_IF_ERROR(swap_meter.Add(irf.swap, ir.initial_render));
         }
       }
     }
@@ -517,9 +516,8 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
     return absl::FailedPreconditionError(absl::StrCat("no face to track in ", n, " frames"));
   }
   json swap_report = json::object();
-  if (!ir_swaps.empty()) {
-    ASSIGN_OR_RETURN(const motion::SwapFollowing sw,
-                     motion::MeasureSwapFollowing(ir_swaps, ir_start_renders));
+  if (seg_model != nullptr) {  // every frame with a face went through inverse rendering
+    ASSIGN_OR_RETURN(const motion::SwapFollowing sw, swap_meter.Result());
     swap_report = {{"frames", sw.frames},
                    {"swap_spread", sw.swap_spread},
                    {"start_render_spread", sw.render_spread},
