@@ -24,6 +24,9 @@ absl::Status ExpressionFitOptions::Validate() const {
   if (!(prior >= 0) || !std::isfinite(prior)) {
     return absl::InvalidArgumentError("ExpressionFitOptions.prior must be finite and >= 0");
   }
+  if (!(l1_prior >= 0) || !std::isfinite(l1_prior)) {
+    return absl::InvalidArgumentError("ExpressionFitOptions.l1_prior must be finite and >= 0");
+  }
   if (rounds < 1 || gauss_newton_steps < 1) {
     return absl::InvalidArgumentError(
         "ExpressionFitOptions.rounds and gauss_newton_steps must be >= 1");
@@ -112,40 +115,64 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
   ExpressionFit out;
   ASSIGN_OR_RETURN(out.pose, FitRigidPose(context_, *mesh_, positions, landmarks_px, width,
                                           height, rigid_at(w), initial_pose));
-  // Residuals / inter-ocular of the used landmarks for weights `wt`, pose and picks fixed.
-  const auto residuals = [&](const Eigen::VectorXf& wt, Eigen::Matrix3Xf* scratch) {
+  // Residuals / inter-ocular of the used landmarks for weights `wt` and pose `cam_from_head`
+  // (the jaw-contour picks fixed).
+  const auto residuals = [&](const Eigen::VectorXf& wt, const Eigen::Isometry3d& cam_from_head,
+                             Eigen::Matrix3Xf* scratch) {
     Evaluate(wt, scratch);
     Eigen::VectorXd r(2 * nl);
     const render::Camera& cam = out.pose.camera;
     const MarkerOffsets68 offsets = options.calibration.OffsetsAt(wt(rig::kJawOpen));
     for (int i = 0; i < nl; ++i) {
-      Eigen::Vector3d x = cam.cam_from_world * (head::EvalSurfacePoint(
-                                                    *scratch, out.pose.markers[lms[i]]) +
-                                                offsets[lms[i]]);
+      Eigen::Vector3d x = cam_from_head * (head::EvalSurfacePoint(
+                                               *scratch, out.pose.markers[lms[i]]) +
+                                           offsets[lms[i]]);
       x.z() = std::max(x.z(), 1e-6);
       r.segment<2>(2 * i) = (landmarks_px[lms[i]] - cam.ProjectCam(x)) / iod;
     }
     return r;
   };
   const auto cost = [&](const Eigen::VectorXd& r, const Eigen::VectorXf& wt) {
-    double c = 0.5 * options.prior * wt.cast<double>().squaredNorm();
+    double c = 0.5 * options.prior * wt.cast<double>().squaredNorm() +
+               options.l1_prior * wt.cast<double>().sum();
     for (int i = 0; i < nl; ++i) c += Huber(r.segment<2>(2 * i).norm(), delta);
     return c;
   };
+  // The pose after a step: a rotation (camera axes, radians) and a translation (metres) applied
+  // on the left of cam_from_head.
+  const auto moved = [](const Eigen::Isometry3d& pose, const Eigen::Vector3d& rot,
+                        const Eigen::Vector3d& shift) {
+    Eigen::Isometry3d d = Eigen::Isometry3d::Identity();
+    const double angle = rot.norm();
+    if (angle > 0) d.linear() = Eigen::AngleAxisd(angle, rot / angle).toRotationMatrix();
+    d.translation() = shift;
+    return d * pose;
+  };
 
   const int nw = rig::kNumArkitShapes;
+  const int np = options.joint_pose ? 6 : 0;  // pose unknowns in the Gauss-Newton steps
+  const int nu = nw + np;
+  constexpr double kRotationStep = 1e-5;     // radians
+  constexpr double kTranslationStep = 1e-6;  // metres
   Eigen::Matrix3Xf scratch = positions;
   for (int round = 0; round < options.rounds; ++round) {
     for (int step = 0; step < options.gauss_newton_steps; ++step) {
-      const Eigen::VectorXd r0 = residuals(w, &scratch);
+      const Eigen::Isometry3d pose = out.pose.camera.cam_from_world;
+      const Eigen::VectorXd r0 = residuals(w, pose, &scratch);
       const double c0 = cost(r0, w);
-      Eigen::MatrixXd j(2 * nl, nw);  // d(prediction)/dw = -d(residual)/dw
+      Eigen::MatrixXd j(2 * nl, nu);  // d(prediction)/du = -d(residual)/du
       for (int k = 0; k < nw; ++k) {
         Eigen::VectorXf wk = w;
         const float h = static_cast<float>(options.jacobian_step);
         const float sign = w(k) + h <= 1.f ? 1.f : -1.f;  // stay inside [0, 1]
         wk(k) += sign * h;
-        j.col(k) = (r0 - residuals(wk, &scratch)) / (sign * h);
+        j.col(k) = (r0 - residuals(wk, pose, &scratch)) / (sign * h);
+      }
+      for (int k = 0; k < np; ++k) {
+        Eigen::Vector3d rot = Eigen::Vector3d::Zero(), shift = Eigen::Vector3d::Zero();
+        const double h = k < 3 ? kRotationStep : kTranslationStep;
+        (k < 3 ? rot : shift)(k % 3) = h;
+        j.col(nw + k) = (r0 - residuals(w, moved(pose, rot, shift), &scratch)) / h;
       }
       Eigen::VectorXd sw(2 * nl);
       for (int i = 0; i < nl; ++i) {
@@ -154,11 +181,12 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
       }
       const Eigen::MatrixXd jw = sw.asDiagonal() * j;
       Eigen::MatrixXd a = jw.transpose() * jw;
-      a.diagonal().array() += options.prior + 1e-9;
-      Eigen::VectorXd g =
-          jw.transpose() * sw.cwiseProduct(r0) - options.prior * w.cast<double>();
+      a.diagonal().head(nw).array() += options.prior;
+      a.diagonal().array() += 1e-9;
+      Eigen::VectorXd g = jw.transpose() * sw.cwiseProduct(r0);
+      g.head(nw) -= options.prior * w.cast<double>() + Eigen::VectorXd::Constant(nw, options.l1_prior);
       // Projected Newton (Bertsekas): weights at a bound whose descent direction leaves
-      // [0, 1] are held fixed, so the coupled others are solved without them.
+      // [0, 1] are held fixed, so the coupled others (and the pose) are solved without them.
       for (int k = 0; k < nw; ++k) {
         if ((w(k) <= 0.f && g(k) <= 0) || (w(k) >= 1.f && g(k) >= 0)) {
           a.row(k).setZero();
@@ -173,9 +201,14 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
       bool improved = false;
       for (double alpha = 1.0; alpha > 1e-3 && !improved; alpha *= 0.5) {
         const Eigen::VectorXf trial =
-            (w.cast<double>() + alpha * d).cwiseMax(0.0).cwiseMin(1.0).cast<float>();
-        if (cost(residuals(trial, &scratch), trial) < c0) {
+            (w.cast<double>() + alpha * d.head(nw)).cwiseMax(0.0).cwiseMin(1.0).cast<float>();
+        Eigen::Isometry3d trial_pose = pose;
+        if (np > 0) {
+          trial_pose = moved(pose, alpha * d.segment<3>(nw), alpha * d.segment<3>(nw + 3));
+        }
+        if (cost(residuals(trial, trial_pose, &scratch), trial) < c0) {
           w = trial;
+          out.pose.camera.cam_from_world = trial_pose;
           improved = true;
         }
       }

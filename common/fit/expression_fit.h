@@ -30,7 +30,16 @@ struct ExpressionFitOptions {
   // L2 prior weight on w, against the data term (sum of squared residuals / inter-ocular):
   // unobservable shapes (cheekPuff, tongueOut, eye gaze) stay near 0.
   double prior = 1e-2;
+  // L1 prior weight on w (w >= 0, so it is l1_prior * sum(w)), same units: favours few active
+  // shapes over many small ones that explain the detector's noise. 0 = off (the default: on
+  // renders of an avatar, 3e-3 with the L2 prior at 3e-3 lowered jawOpen MAE by 0.003-0.007
+  // and raised the 52-weight RMSE by 0.005-0.009; docs/PERFORMANCE.md, session 11).
+  double l1_prior = 0.0;
   int rounds = 4;               // pose, then weights, alternations
+  // The Gauss-Newton steps solve the head pose together with the weights (6 more unknowns)
+  // instead of holding it at the last pose fit: jaw opening and head pitch/distance move the
+  // same landmarks, and alternating between them converges slowly (under-reads jawOpen).
+  bool joint_pose = true;
   int gauss_newton_steps = 5;   // projected Gauss-Newton steps on w per round
   double jacobian_step = 1e-3;  // finite-difference step on each weight
   // Detector calibration of the markers for this head (marker_calibration.h), applied at the

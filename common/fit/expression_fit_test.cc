@@ -100,6 +100,71 @@ TEST_F(ExpressionFitTest, NeutralFaceStaysNeutral) {
   EXPECT_LE(fit->weights.sum(), kMaxNeutralWeightSum);
 }
 
+// A wide-open jaw with the head pitched: jaw opening and pitch/distance move the same
+// landmarks. With one round, alternating pose and weights stops short of the jaw; the joint
+// Gauss-Newton steps reach it.
+TEST_F(ExpressionFitTest, JointPoseStepsReachAWideOpenJaw) {
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  Eigen::VectorXf truth = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  truth(rig::kJawOpen) = 0.8f;
+  const render::Camera camera = render::Camera::FromFov(
+      640, 480, 40.0, CamFromHead(15.0, 8.0, 0.0, 0.6, Eigen::Vector2d::Zero()));
+  const Landmarks68 lm = Observe(truth, camera, 11);
+  ExpressionFitOptions options;
+  options.rounds = 1;
+  options.joint_pose = false;
+  absl::StatusOr<ExpressionFit> alternating = fitter->Fit(lm, 640, 480, options);
+  ASSERT_TRUE(alternating.ok()) << alternating.status();
+  options.joint_pose = true;
+  absl::StatusOr<ExpressionFit> joint = fitter->Fit(lm, 640, 480, options);
+  ASSERT_TRUE(joint.ok()) << joint.status();
+  const double alt_err = std::abs(alternating->weights(rig::kJawOpen) - truth(rig::kJawOpen));
+  const double joint_err = std::abs(joint->weights(rig::kJawOpen) - truth(rig::kJawOpen));
+  std::printf("jawOpen 0.8, one round: alternating %.3f, joint %.3f\n",
+              alternating->weights(rig::kJawOpen), joint->weights(rig::kJawOpen));
+  EXPECT_LT(joint_err, 0.6 * alt_err);
+  EXPECT_LE(joint_err, 0.12);
+  EXPECT_LE(RotationErrorDeg(joint->pose.camera.cam_from_world.linear(),
+                             camera.cam_from_world.linear()),
+            kMaxRotationErrorDeg);
+}
+
+// The L1 prior leaves fewer shapes active on a face that shows one expression.
+TEST_F(ExpressionFitTest, L1PriorKeepsTheSolveSparse) {
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  Eigen::VectorXf truth = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  truth(rig::kJawOpen) = 0.5f;
+  truth(rig::kMouthSmileLeft) = 0.6f;
+  const render::Camera camera = render::Camera::FromFov(
+      640, 480, 40.0, CamFromHead(-10.0, 3.0, 1.0, 0.6, Eigen::Vector2d::Zero()));
+  const Landmarks68 lm = Observe(truth, camera, 5);
+  ExpressionFitOptions options;
+  const auto off_truth_mass = [&](const Eigen::VectorXf& w) {
+    double m = 0;
+    for (int k = 0; k < rig::kNumArkitShapes; ++k) {
+      if (k != rig::kJawOpen && k != rig::kMouthSmileLeft) m += w(k);
+    }
+    return m;
+  };
+  options.prior = 3e-3;
+  options.l1_prior = 0;
+  absl::StatusOr<ExpressionFit> dense = fitter->Fit(lm, 640, 480, options);
+  ASSERT_TRUE(dense.ok()) << dense.status();
+  options.l1_prior = 1e-2;
+  absl::StatusOr<ExpressionFit> sparse = fitter->Fit(lm, 640, 480, options);
+  ASSERT_TRUE(sparse.ok()) << sparse.status();
+  std::printf("weight on shapes the face does not show: L1 off %.3f, on %.3f\n",
+              off_truth_mass(dense->weights), off_truth_mass(sparse->weights));
+  EXPECT_LT(off_truth_mass(sparse->weights), 0.8 * off_truth_mass(dense->weights));
+  EXPECT_NEAR(sparse->weights(rig::kJawOpen), 0.5, kMaxJawOpenError);
+
+  options.l1_prior = -1;
+  EXPECT_EQ(fitter->Fit(lm, 640, 480, options).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(ExpressionFitTest, BadInputSaysWhat) {
   absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
   ASSERT_TRUE(fitter.ok()) << fitter.status();

@@ -56,7 +56,8 @@ void BM_FitShape50Frames(benchmark::State& state) {
 }
 BENCHMARK(BM_FitShape50Frames)->Unit(benchmark::kMillisecond);
 
-// One frame of landmark expression capture (52 ARKit weights + pose), cold start.
+// One frame of landmark expression capture (52 ARKit weights + pose), cold start; the
+// argument is ExpressionFitOptions::joint_pose (0: pose and weights alternate).
 void BM_FitExpression(benchmark::State& state) {
   const head::HeadMesh& mesh = Mesh();
   const rig::Rig rig = *rig::BuildArkitRig(mesh);
@@ -67,13 +68,15 @@ void BM_FitExpression(benchmark::State& state) {
   Eigen::Matrix3Xf s;
   (void)rig::EvaluateRig(rig, w, &s);
   const auto views = testing::MakeViews(mesh, s, 16, 40.0, 0.5, 5);
+  ExpressionFitOptions options;
+  options.joint_pose = state.range(0) != 0;
   size_t i = 0;
   for (auto _ : state) {
-    auto fit = fitter.Fit(views[i++ % views.size()].landmarks_px, 640, 480);
+    auto fit = fitter.Fit(views[i++ % views.size()].landmarks_px, 640, 480, options);
     benchmark::DoNotOptimize(fit);
   }
 }
-BENCHMARK(BM_FitExpression)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_FitExpression)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace avatar::fit
