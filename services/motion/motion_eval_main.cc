@@ -12,8 +12,11 @@
 //              shake): every change in a solve of it is jitter.
 //   direct     --texture=T.png|--avatar_glb=A.glb [--frames=60] [--yaw_max_deg=40] [--seed=1]
 //              [--jaw_open_fraction=0.5] [--marker_calibration=none|head|TABLE]
+//              [--fit_joint_pose=B] [--fit_rounds=N] [--fit_prior=P] [--fit_l1_prior=P]
+//              [--fit_start_at_truth] [--out_dir=D]
 //              Renders random rig samples and runs dlib + the landmark fitter in-process;
-//              also the detector's mean disagreement with the true markers per landmark.
+//              also the detector's mean disagreement with the true markers per landmark;
+//              with --out_dir, D/truth.json and D/solved.json for per-frame analysis.
 //   calibrate-markers --texture=T.png|--avatar_glb=A.glb [--frames=200] [--seed=1]
 //              [--yaw_max_deg=40] [--jaw_open_fraction=0.5] --out=table.txt
 //              Fits fit::MarkerCalibration to dlib on renders of the head at known
@@ -58,7 +61,9 @@ ABSL_FLAG(int, frames, 0, "frames (default: make-clip 100, still-clip 50, direct
 ABSL_FLAG(double, fps, 25, "frame rate of the written clip");
 ABSL_FLAG(double, yaw_max_deg, 40, "largest |yaw| sampled (dlib's detector is frontal)");
 ABSL_FLAG(int, seed, 1, "sampler seed");
-ABSL_FLAG(std::string, out_dir, "", "make-clip: output folder (clip.mp4, truth.json)");
+ABSL_FLAG(std::string, out_dir, "",
+          "make-clip: output folder (clip.mp4, truth.json); direct: also write truth.json and "
+          "solved.json there");
 ABSL_FLAG(int, key_every, 10, "make-clip: frames between random keyframes");
 ABSL_FLAG(double, jaw_open_fraction, 0.5,
           "make-clip: fraction of keyframes whose jawOpen is redrawn uniform in [0, 1] (the "
@@ -81,6 +86,16 @@ ABSL_FLAG(std::string, out, "", "still-clip: output video path; calibrate-marker
 ABSL_FLAG(std::string, avatar_glb, "",
           "make-clip, direct, calibrate-markers: render this avatar GLB (its mesh and texture) "
           "instead of the template with --texture");
+ABSL_FLAG(double, fit_prior, -1,
+          "direct: ExpressionFitOptions.prior (L2 on the weights); -1 = the library default");
+ABSL_FLAG(double, fit_l1_prior, -1,
+          "direct: ExpressionFitOptions.l1_prior (L1 on the weights); -1 = the library default");
+ABSL_FLAG(bool, fit_start_at_truth, false,
+          "direct: start each fit at the true pose and weights (a diagnostic: does the solve "
+          "leave the truth for a lower cost?)");
+ABSL_FLAG(int, fit_rounds, -1, "direct: ExpressionFitOptions.rounds; -1 = the library default");
+ABSL_FLAG(bool, fit_joint_pose, avatar::fit::ExpressionFitOptions{}.joint_pose,
+          "direct: ExpressionFitOptions.joint_pose (pose solved with the weights)");
 ABSL_FLAG(std::string, marker_calibration, "none",
           "direct: the landmark fitter's marker calibration: none (plain marker definitions), "
           "head (TrackMotion's: renders of the same head at other poses) or a table file from "
@@ -463,6 +478,11 @@ absl::Status Direct() {
                    RandomFrames(FramesFlag(60), absl::GetFlag(FLAGS_seed)));
   fit::ExpressionFitOptions fo;
   ASSIGN_OR_RETURN(fo.calibration, CalibrationFlag(head));
+  if (absl::GetFlag(FLAGS_fit_prior) >= 0) fo.prior = absl::GetFlag(FLAGS_fit_prior);
+  if (absl::GetFlag(FLAGS_fit_l1_prior) >= 0) fo.l1_prior = absl::GetFlag(FLAGS_fit_l1_prior);
+  if (absl::GetFlag(FLAGS_fit_rounds) >= 0) fo.rounds = absl::GetFlag(FLAGS_fit_rounds);
+  fo.joint_pose = absl::GetFlag(FLAGS_fit_joint_pose);
+  RETURN_IF_ERROR(fo.Validate());
   motion::Performance truth, solved;
   truth.fps = solved.fps = 25;
   double truth_reproj = 0, solve_reproj = 0;
@@ -477,7 +497,15 @@ absl::Status Direct() {
     face::FaceAnalyzer analyzer(model, tmpl);  // no track: every frame detected afresh
     ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(frame, 0));
     if (fa.has_landmarks) {
-      ASSIGN_OR_RETURN(fit::ExpressionFit fit, fitter.Fit(fa.landmarks, kClipWidth, kClipHeight, fo));
+      std::optional<Eigen::Isometry3d> start_pose;
+      std::optional<Eigen::VectorXf> start_weights;
+      if (absl::GetFlag(FLAGS_fit_start_at_truth)) {
+        start_pose = CameraFromPose(t);
+        start_weights = Eigen::VectorXf(motion::kNumWeights);
+        for (int k = 0; k < motion::kNumWeights; ++k) (*start_weights)(k) = t.weights[k];
+      }
+      ASSIGN_OR_RETURN(fit::ExpressionFit fit, fitter.Fit(fa.landmarks, kClipWidth, kClipHeight, fo,
+                                                          start_pose, start_weights));
       got.face_found = true;
       PoseFromCamera(fit.pose.camera.cam_from_world, &got);
       RETURN_IF_ERROR(motion::SetWeights(fit.weights, &got));
@@ -493,6 +521,12 @@ absl::Status Direct() {
   }
   ASSIGN_OR_RETURN(motion::TruthComparison c, motion::CompareToTruth(truth, solved));
   if (c.compared == 0) return absl::FailedPreconditionError("dlib found no face in any synthetic frame");
+  if (const std::string dir = absl::GetFlag(FLAGS_out_dir); !dir.empty()) {
+    ASSIGN_OR_RETURN(std::string tj, motion::WritePerformanceJson(truth));
+    RETURN_IF_ERROR(WriteFile(dir + "/truth.json", tj));
+    ASSIGN_OR_RETURN(std::string sj, motion::WritePerformanceJson(solved));
+    RETURN_IF_ERROR(WriteFile(dir + "/solved.json", sj));
+  }
   json bias_json = json::array();
   for (const Eigen::Vector2d& b : bias) {
     bias_json.push_back({std::round(1e4 * b.x() / c.compared) / 1e4,

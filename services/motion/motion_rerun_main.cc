@@ -14,6 +14,7 @@
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
 //                [--probe_embeddings] [--ir_landmark_weight=W]
+//                [--fit_prior=P] [--fit_l1_prior=P] [--fit_joint_pose=false]
 //                --out=performance.json
 #include <cstdio>
 #include <fstream>
@@ -73,6 +74,10 @@ ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
           "keeps the default)");
+ABSL_FLAG(double, fit_prior, -1, "landmark fit's L2 prior on the weights (-1: the default)");
+ABSL_FLAG(double, fit_l1_prior, -1, "landmark fit's L1 prior on the weights (-1: the default)");
+ABSL_FLAG(bool, fit_joint_pose, avatar::fit::ExpressionFitOptions{}.joint_pose,
+          "landmark fit solves the pose with the weights (false: alternates)");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
@@ -174,6 +179,12 @@ absl::Status Run() {
     ro.real_landmark_weight = absl::GetFlag(FLAGS_real_landmark_weight);
     options.calibrated_real_landmark_weight = ro.real_landmark_weight;
   }
+  if (absl::GetFlag(FLAGS_fit_prior) >= 0) options.landmark_fit.prior = absl::GetFlag(FLAGS_fit_prior);
+  if (absl::GetFlag(FLAGS_fit_l1_prior) >= 0) {
+    options.landmark_fit.l1_prior = absl::GetFlag(FLAGS_fit_l1_prior);
+  }
+  options.landmark_fit.joint_pose = absl::GetFlag(FLAGS_fit_joint_pose);
+  RETURN_IF_ERROR(options.landmark_fit.Validate());
   if (absl::GetFlag(FLAGS_ir_landmark_weight) >= 0) {
     options.inverse_rendering_landmark_weight = absl::GetFlag(FLAGS_ir_landmark_weight);
   }
