@@ -106,6 +106,8 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
 
   // The rigid options with the calibrated marker offsets at jawOpen = wt[kJawOpen].
   RigidFitOptions rigid = options.rigid;
+  if (options.weight_by_detector_noise) rigid.landmark_weight = options.calibration.LandmarkWeights();
+  const LandmarkWeights68& weight = rigid.landmark_weight;
   const auto rigid_at = [&](const Eigen::VectorXf& wt) -> const RigidFitOptions& {
     rigid.marker_offsets = options.calibration.OffsetsAt(wt(rig::kJawOpen));
     return rigid;
@@ -128,7 +130,7 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
                                                *scratch, out.pose.markers[lms[i]]) +
                                            offsets[lms[i]]);
       x.z() = std::max(x.z(), 1e-6);
-      r.segment<2>(2 * i) = (landmarks_px[lms[i]] - cam.ProjectCam(x)) / iod;
+      r.segment<2>(2 * i) = weight[lms[i]] * (landmarks_px[lms[i]] - cam.ProjectCam(x)) / iod;
     }
     return r;
   };

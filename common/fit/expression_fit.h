@@ -46,6 +46,10 @@ struct ExpressionFitOptions {
   // current jawOpen in every pose and weight step (it overrides rigid.marker_offsets).
   // Default all zero: the plain marker definitions.
   MarkerCalibration calibration;
+  // Weight each landmark's residual by the calibration's noise model
+  // (MarkerCalibration::LandmarkWeights; equal weights when it has none), in the pose fits
+  // too (it overrides rigid.landmark_weight).
+  bool weight_by_detector_noise = true;
   absl::Status Validate() const;
 };
 

@@ -27,9 +27,20 @@ MarkerOffsets68 MarkerCalibration::OffsetsAt(double jaw_open) const {
 
 bool MarkerCalibration::IsZero() const {
   for (int k = 0; k < head::kNumLandmarks68; ++k) {
-    if (!constant[k].isZero(0) || !per_jaw_open[k].isZero(0)) return false;
+    if (!constant[k].isZero(0) || !per_jaw_open[k].isZero(0) || noise_iod[k] != 0) return false;
   }
   return true;
+}
+
+LandmarkWeights68 MarkerCalibration::LandmarkWeights() const {
+  LandmarkWeights68 w = EqualLandmarkWeights();
+  double mean = 0;
+  for (double n : noise_iod) {
+    if (!(n > 0)) return w;  // unknown for some landmark: equal weights
+    mean += n / head::kNumLandmarks68;
+  }
+  for (int k = 0; k < head::kNumLandmarks68; ++k) w[k] = std::clamp(mean / noise_iod[k], 0.1, 10.0);
+  return w;
 }
 
 std::string MarkerCalibration::ToText() const {
@@ -40,7 +51,7 @@ std::string MarkerCalibration::ToText() const {
     out << k;
     for (int d = 0; d < 3; ++d) out << " " << constant[k][d];
     for (int d = 0; d < 3; ++d) out << " " << per_jaw_open[k][d];
-    out << "\n";
+    out << " " << noise_iod[k] << "\n";
   }
   return out.str();
 }
@@ -55,15 +66,18 @@ absl::StatusOr<MarkerCalibration> MarkerCalibration::FromText(const std::string&
     if (line.empty() || line[0] == '#') continue;
     std::vector<absl::string_view> f = absl::StrSplit(line, ' ', absl::SkipEmpty());
     int k = -1;
-    std::array<double, 6> v{};
-    bool ok = f.size() == 7 && absl::SimpleAtoi(f[0], &k) && k >= 0 &&
+    std::array<double, 7> v{};
+    const int nv = static_cast<int>(f.size()) - 1;
+    bool ok = (nv == 6 || nv == 7) && absl::SimpleAtoi(f[0], &k) && k >= 0 &&
               k < head::kNumLandmarks68 && !seen[k];
-    for (int i = 0; ok && i < 6; ++i) ok = absl::SimpleAtod(f[i + 1], &v[i]) && std::isfinite(v[i]);
+    for (int i = 0; ok && i < nv; ++i) ok = absl::SimpleAtod(f[i + 1], &v[i]) && std::isfinite(v[i]);
+    if (ok && v[6] < 0) ok = false;
     if (!ok) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "marker calibration line ", line_no, ": want 'k cx cy cz jx jy jz' with k in 0..67 "
-          "once, got '", line, "'"));
+          "marker calibration line ", line_no, ": want 'k cx cy cz jx jy jz [s]' with k in "
+          "0..67 once and s >= 0, got '", line, "'"));
     }
+    c.noise_iod[k] = v[6];
     seen[k] = true;
     c.constant[k] = Eigen::Vector3d(v[0], v[1], v[2]);
     c.per_jaw_open[k] = Eigen::Vector3d(v[3], v[4], v[5]);
@@ -193,8 +207,24 @@ absl::StatusOr<MarkerCalibration> CalibrateMarkers(
     c.constant[k] = theta.head<3>();
     if (nu == 6) c.per_jaw_open[k] = theta.tail<3>();
   }
-  for (const Prepared& p : used) rep.rms_iod_after += RmsIod(p, c.OffsetsAt(p.sample->jaw_open));
+  // What the calibrated markers still miss, overall and per landmark (the noise model).
+  std::array<double, head::kNumLandmarks68> sum_sq{};
+  for (const Prepared& p : used) {
+    const MarkerOffsets68 offsets = c.OffsetsAt(p.sample->jaw_open);
+    rep.rms_iod_after += RmsIod(p, offsets);
+    const render::Camera& cam = p.sample->camera;
+    for (int k = 0; k < head::kNumLandmarks68; ++k) {
+      Eigen::Vector3d x = cam.cam_from_world * (p.marker[k] + offsets[k]);
+      x.z() = std::max(x.z(), 1e-6);
+      sum_sq[k] += (p.sample->detected_px[k] - cam.ProjectCam(x)).squaredNorm() /
+                   (p.iod_px * p.iod_px);
+    }
+  }
   rep.rms_iod_after /= used.size();
+  for (int k = 0; k < head::kNumLandmarks68; ++k) {
+    // A floor of 0.1 % of the IOD: no landmark is exact, and weights stay bounded.
+    c.noise_iod[k] = std::max(std::sqrt(sum_sq[k] / used.size()), 1e-3);
+  }
   if (report != nullptr) *report = rep;
   return c;
 }

@@ -17,6 +17,12 @@
 // off the markers. A table fitted on renders of one subject's texture made the fits of
 // another's worse (docs/PERFORMANCE.md), so a calibration is per head + texture: render THAT
 // avatar (`motion_eval calibrate-markers`), never a shipped table.
+//
+// The same renders give the detector's noise per landmark: the RMS of what the calibrated
+// markers still miss. dlib's points differ in it by ~10× (the eye corners ~0.007 IOD, the
+// jaw line at the cheeks ~0.07, the lower lip ~0.05), and a fit that weights every point
+// alike lets the noisiest decide the expression (LandmarkWeights; docs/PERFORMANCE.md,
+// session 11).
 #ifndef AVATAR_COMMON_FIT_MARKER_CALIBRATION_H_
 #define AVATAR_COMMON_FIT_MARKER_CALIBRATION_H_
 
@@ -36,13 +42,21 @@ struct MarkerCalibration {
   // Head-frame offsets (metres) of each marker: constant and per unit of jawOpen.
   std::array<Eigen::Vector3d, head::kNumLandmarks68> constant;
   std::array<Eigen::Vector3d, head::kNumLandmarks68> per_jaw_open;
+  // The detector's RMS error per landmark with the calibrated markers (fraction of the
+  // inter-ocular distance); all 0 = unknown.
+  std::array<double, head::kNumLandmarks68> noise_iod{};
 
   MarkerCalibration();  // all zero: the plain marker definitions
   // constant + jaw_open * per_jaw_open.
   MarkerOffsets68 OffsetsAt(double jaw_open) const;
-  bool IsZero() const;
-  // One line per landmark "k cx cy cz jx jy jz" (metres); FromText parses it back
-  // (INVALID_ARGUMENT on a malformed table: every landmark exactly once).
+  bool IsZero() const;  // no offsets and no noise model
+  // Residual weights for the fitters: mean noise / this landmark's noise (the detector's
+  // noise model: each squared residual over its variance, scaled to keep the cost's units),
+  // clamped to [0.1, 10]; all 1 when the noise is unknown.
+  LandmarkWeights68 LandmarkWeights() const;
+  // One line per landmark "k cx cy cz jx jy jz s" (offsets in metres, s = noise_iod);
+  // FromText parses it back, and the older 7-field lines without s (noise unknown).
+  // INVALID_ARGUMENT on a malformed table: every landmark exactly once, s >= 0.
   std::string ToText() const;
   static absl::StatusOr<MarkerCalibration> FromText(const std::string& text);
 };

@@ -1,6 +1,8 @@
 #include "common/fit/marker_calibration.h"
 
 #include <cmath>
+#include <cstdio>
+#include <string>
 #include <random>
 
 #include <gmock/gmock.h>
@@ -47,8 +49,11 @@ class MarkerCalibrationTest : public fit::testing::TemplateRigTest {
 
   // A render with known pose and jawOpen: markers picked as the fitters do, moved by
   // `disagreement`, projected, plus pixel noise.
+  // `noisy_px` > 0: the lower lip (55-59, 65-67) and the jaw line's cheeks (2-6, 10-14) get
+  // that much pixel noise instead (a detector whose points differ in precision).
   static MarkerCalibrationSample Sample(double yaw, double pitch, float jaw_open,
-                                        const MarkerCalibration& disagreement, unsigned seed) {
+                                        const MarkerCalibration& disagreement, unsigned seed,
+                                        double noisy_px = 0) {
     MarkerCalibrationSample s;
     s.camera = render::Camera::FromFov(640, 480, 40.0,
                                        CamFromHead(yaw, pitch, 0.0, 0.6, Eigen::Vector2d::Zero()));
@@ -59,22 +64,28 @@ class MarkerCalibrationTest : public fit::testing::TemplateRigTest {
     const auto markers = PickMarkers(context_->jaw_rows, s.positions, s.camera);
     const MarkerOffsets68 off = disagreement.OffsetsAt(jaw_open);
     std::mt19937 rng(seed);
-    std::normal_distribution<double> noise(0.0, kNoisePx);
+    std::normal_distribution<double> noise(0.0, 1.0);
     for (int k = 0; k < head::kNumLandmarks68; ++k) {
       const Eigen::Vector3d x =
           s.camera.cam_from_world * (head::EvalSurfacePoint(s.positions, markers[k]) + off[k]);
-      s.detected_px[k] = s.camera.ProjectCam(x) + Eigen::Vector2d(noise(rng), noise(rng));
+      const double sigma = noisy_px > 0 && IsNoisy(k) ? noisy_px : kNoisePx;
+      s.detected_px[k] = s.camera.ProjectCam(x) + sigma * Eigen::Vector2d(noise(rng), noise(rng));
     }
     return s;
   }
+  static bool IsNoisy(int k) {
+    return (k >= 55 && k <= 59) || (k >= 65 && k <= 67) || (k >= 2 && k <= 6) ||
+           (k >= 10 && k <= 14);
+  }
 
-  static std::vector<MarkerCalibrationSample> Samples(int n, const MarkerCalibration& d) {
+  static std::vector<MarkerCalibrationSample> Samples(int n, const MarkerCalibration& d,
+                                                      double noisy_px = 0) {
     std::mt19937 rng(7);
     std::uniform_real_distribution<double> yaw(-35, 35), pitch(-10, 10), unit(0, 1);
     std::vector<MarkerCalibrationSample> out;
     for (int i = 0; i < n; ++i) {
       const float jaw = unit(rng) < 0.5 ? 0.f : static_cast<float>(unit(rng));
-      out.push_back(Sample(yaw(rng), pitch(rng), jaw, d, 100 + i));
+      out.push_back(Sample(yaw(rng), pitch(rng), jaw, d, 100 + i, noisy_px));
     }
     return out;
   }
@@ -131,6 +142,56 @@ TEST_F(MarkerCalibrationTest, CalibratedFitReadsTheJawTheDetectorSaw) {
   EXPECT_LT(err_calibrated, 0.6 * err_plain);
 }
 
+// The calibration also measures each landmark's noise; weighting the fit by it reads the jaw
+// better than weighting every point alike when some points are much noisier than others.
+TEST_F(MarkerCalibrationTest, LearnsTheDetectorsNoiseAndTheFitUsesIt) {
+  constexpr double kNoisyPx = 4.0;
+  absl::StatusOr<MarkerCalibration> c =
+      CalibrateMarkers(*context_, Samples(80, MarkerCalibration(), kNoisyPx));
+  ASSERT_TRUE(c.ok()) << c.status();
+  double noisy = 0, quiet = 0;
+  int nn = 0, nq = 0;
+  for (int k = 0; k < head::kNumLandmarks68; ++k) {
+    (IsNoisy(k) ? noisy : quiet) += c->noise_iod[k];
+    ++(IsNoisy(k) ? nn : nq);
+  }
+  noisy /= nn;
+  quiet /= nq;
+  std::printf("noise model: noisy points %.4f IOD, the others %.4f (pixel sigma ratio 8)\n",
+              noisy, quiet);
+  EXPECT_GT(noisy, 4 * quiet);
+  const LandmarkWeights68 w = c->LandmarkWeights();
+  EXPECT_LT(w[57], w[36]);
+  EXPECT_LT(w[4], w[30]);
+
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(*mesh_, *rig_);
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  ExpressionFitOptions equal, weighted;
+  equal.calibration = weighted.calibration = *c;
+  equal.weight_by_detector_noise = false;
+  double err_equal = 0, err_weighted = 0, rot_equal = 0, rot_weighted = 0;
+  int n = 0;
+  for (float jaw : {0.f, 0.3f, 0.6f}) {
+    for (double yaw : {-20.0, 5.0, 25.0}) {
+      const MarkerCalibrationSample s = Sample(yaw, 3.0, jaw, MarkerCalibration(), 700 + n, kNoisyPx);
+      auto a = fitter->Fit(s.detected_px, 640, 480, equal);
+      auto b = fitter->Fit(s.detected_px, 640, 480, weighted);
+      ASSERT_TRUE(a.ok() && b.ok());
+      err_equal += std::abs(a->weights(rig::kJawOpen) - jaw);
+      err_weighted += std::abs(b->weights(rig::kJawOpen) - jaw);
+      rot_equal += testing::RotationErrorDeg(a->pose.camera.cam_from_world.linear(),
+                                             s.camera.cam_from_world.linear());
+      rot_weighted += testing::RotationErrorDeg(b->pose.camera.cam_from_world.linear(),
+                                                s.camera.cam_from_world.linear());
+      ++n;
+    }
+  }
+  std::printf("jawOpen MAE: equal weights %.3f, noise-weighted %.3f; rotation %.2f / %.2f deg\n",
+              err_equal / n, err_weighted / n, rot_equal / n, rot_weighted / n);
+  EXPECT_LT(err_weighted, err_equal);
+  EXPECT_LT(rot_weighted, rot_equal);
+}
+
 TEST_F(MarkerCalibrationTest, DropsDetectorFailures) {
   std::vector<MarkerCalibrationSample> s = Samples(20, MarkerCalibration());
   for (auto& p : s[4].detected_px) p += Eigen::Vector2d(60, -40);  // a face elsewhere
@@ -177,6 +238,26 @@ TEST(MarkerCalibrationText, RoundTripsAndRejectsBadTables) {
               HasSubstr("once"));
   EXPECT_EQ(MarkerCalibration::FromText("0 a b c d e f\n").status().code(),
             absl::StatusCode::kInvalidArgument);
+
+  // The noise column: round trip, the older 7-field tables (noise unknown: equal weights),
+  // and no negative noise.
+  for (int k = 0; k < head::kNumLandmarks68; ++k) c.noise_iod[k] = 0.01 + 0.001 * k;
+  back = MarkerCalibration::FromText(c.ToText());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_NEAR(back->noise_iod[67], 0.077, 1e-6);
+  EXPECT_GT(back->LandmarkWeights()[0], back->LandmarkWeights()[67]);
+  std::string legacy;
+  for (int k = 0; k < head::kNumLandmarks68; ++k) legacy += std::to_string(k) + " 0 0 0 0 0 0\n";
+  back = MarkerCalibration::FromText(legacy);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(back->IsZero());
+  for (double w : back->LandmarkWeights()) EXPECT_EQ(w, 1.0);
+  std::string negative = legacy;
+  negative.replace(negative.find("0 0 0 0 0 0 0\n"), 14, "0 0 0 0 0 0 0 -0.1\n");
+  EXPECT_THAT(MarkerCalibration::FromText(negative).status().message(), HasSubstr("s >= 0"));
+  RigidFitOptions r;
+  r.landmark_weight[5] = 0;
+  EXPECT_THAT(r.Validate().message(), HasSubstr("landmark_weight"));
 }
 
 }  // namespace

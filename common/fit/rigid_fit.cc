@@ -34,6 +34,7 @@ struct Problem {
   const render::Camera* intrinsics;  // cam_from_world unused
   std::vector<Eigen::Vector3d> points_head;  // markers of the used landmarks
   std::vector<Eigen::Vector2d> observed_px;
+  std::vector<double> weight;  // per used landmark (RigidFitOptions::landmark_weight)
   double delta_px;
 
   Eigen::Vector2d Project(const Eigen::Isometry3d& cam_from_head, int i) const {
@@ -44,7 +45,7 @@ struct Problem {
   double Cost(const Eigen::Isometry3d& cam_from_head) const {
     double c = 0;
     for (size_t i = 0; i < points_head.size(); ++i) {
-      c += Huber((observed_px[i] - Project(cam_from_head, static_cast<int>(i))).norm(),
+      c += Huber(weight[i] * (observed_px[i] - Project(cam_from_head, static_cast<int>(i))).norm(),
                  delta_px);
     }
     return c;
@@ -150,6 +151,11 @@ absl::Status RigidFitOptions::Validate() const {
           "RigidFitOptions.marker_offsets must be finite and at most 5 cm long");
     }
   }
+  for (double w : landmark_weight) {
+    if (!(w > 0 && w <= 100)) {
+      return absl::InvalidArgumentError("RigidFitOptions.landmark_weight must be in (0, 100]");
+    }
+  }
   if (max_iterations < 1 || jaw_repick_every < 1) {
     return absl::InvalidArgumentError(
         "RigidFitOptions.max_iterations and jaw_repick_every must be >= 1");
@@ -186,6 +192,12 @@ MarkerOffsets68 ZeroMarkerOffsets() {
   MarkerOffsets68 z;
   for (auto& v : z) v.setZero();
   return z;
+}
+
+LandmarkWeights68 EqualLandmarkWeights() {
+  LandmarkWeights68 w;
+  w.fill(1.0);
+  return w;
 }
 
 double InterOcularPx(const Landmarks68& landmarks_px) {
@@ -250,10 +262,12 @@ absl::StatusOr<RigidFit> FitRigidPose(const RigidFitContext& context,
   const auto load_points = [&]() {
     p.points_head.clear();
     p.observed_px.clear();
+    p.weight.clear();
     for (int l : options.landmarks) {
       p.points_head.push_back(head::EvalSurfacePoint(positions, fit.markers[l]) +
                               options.marker_offsets[l]);
       p.observed_px.push_back(landmarks_px[l]);
+      p.weight.push_back(options.landmark_weight[l]);
     }
   };
   load_points();
@@ -294,8 +308,8 @@ absl::StatusOr<RigidFit> FitRigidPose(const RigidFitContext& context,
       const double iz = 1.0 / x.z();
       const Eigen::Vector2d proj = fit.camera.ProjectCam(x);
       const Eigen::Vector2d r = p.observed_px[i] - proj;
-      const double rn = r.norm();
-      const double w = rn <= p.delta_px ? 1.0 : p.delta_px / rn;
+      const double rn = p.weight[i] * r.norm();
+      const double w = (rn <= p.delta_px ? 1.0 : p.delta_px / rn) * p.weight[i] * p.weight[i];
       Eigen::Matrix<double, 2, 3> dproj;
       dproj << fit.camera.fx * iz, 0, -fit.camera.fx * x.x() * iz * iz, 0, fit.camera.fy * iz,
           -fit.camera.fy * x.y() * iz * iz;

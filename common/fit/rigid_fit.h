@@ -24,6 +24,8 @@ using Landmarks68 = std::array<Eigen::Vector2d, head::kNumLandmarks68>;
 // marker_calibration.h).
 using MarkerOffsets68 = std::array<Eigen::Vector3d, head::kNumLandmarks68>;
 MarkerOffsets68 ZeroMarkerOffsets();
+using LandmarkWeights68 = std::array<double, head::kNumLandmarks68>;
+LandmarkWeights68 EqualLandmarkWeights();  // all 1
 
 // Landmark subsets (dlib indices).
 // Rigid-only: the 13 expression-stable points (nose + eye corners), brows 17-26 and the eye
@@ -53,6 +55,10 @@ struct RigidFitOptions {
   // Added to each marker before projection; zero = the plain definitions. The expression
   // fitter sets it from its calibration at the current jawOpen.
   MarkerOffsets68 marker_offsets = ZeroMarkerOffsets();
+  // Residual weight of each landmark, in (0, 100] (1 = equal): about the mean detector error
+  // over this landmark's, so the cost is the detector's noise model. The expression fitter
+  // sets it from its calibration (MarkerCalibration::LandmarkWeights).
+  LandmarkWeights68 landmark_weight = EqualLandmarkWeights();
   absl::Status Validate() const;
 };
 

@@ -12,7 +12,8 @@
 //              shake): every change in a solve of it is jitter.
 //   direct     --texture=T.png|--avatar_glb=A.glb [--frames=60] [--yaw_max_deg=40] [--seed=1]
 //              [--jaw_open_fraction=0.5] [--marker_calibration=none|head|TABLE]
-//              [--fit_joint_pose=B] [--fit_rounds=N] [--fit_prior=P] [--fit_l1_prior=P]
+//              [--fit_joint_pose=B] [--fit_noise_weighting=B] [--fit_rounds=N]
+//              [--fit_prior=P] [--fit_l1_prior=P]
 //              [--fit_start_at_truth] [--out_dir=D]
 //              Renders random rig samples and runs dlib + the landmark fitter in-process;
 //              also the detector's mean disagreement with the true markers per landmark;
@@ -96,6 +97,9 @@ ABSL_FLAG(bool, fit_start_at_truth, false,
 ABSL_FLAG(int, fit_rounds, -1, "direct: ExpressionFitOptions.rounds; -1 = the library default");
 ABSL_FLAG(bool, fit_joint_pose, avatar::fit::ExpressionFitOptions{}.joint_pose,
           "direct: ExpressionFitOptions.joint_pose (pose solved with the weights)");
+ABSL_FLAG(bool, fit_noise_weighting, avatar::fit::ExpressionFitOptions{}.weight_by_detector_noise,
+          "direct: ExpressionFitOptions.weight_by_detector_noise (landmarks weighted by the "
+          "calibration's noise model)");
 ABSL_FLAG(std::string, marker_calibration, "none",
           "direct: the landmark fitter's marker calibration: none (plain marker definitions), "
           "head (TrackMotion's: renders of the same head at other poses) or a table file from "
@@ -482,6 +486,7 @@ absl::Status Direct() {
   if (absl::GetFlag(FLAGS_fit_l1_prior) >= 0) fo.l1_prior = absl::GetFlag(FLAGS_fit_l1_prior);
   if (absl::GetFlag(FLAGS_fit_rounds) >= 0) fo.rounds = absl::GetFlag(FLAGS_fit_rounds);
   fo.joint_pose = absl::GetFlag(FLAGS_fit_joint_pose);
+  fo.weight_by_detector_noise = absl::GetFlag(FLAGS_fit_noise_weighting);
   RETURN_IF_ERROR(fo.Validate());
   motion::Performance truth, solved;
   truth.fps = solved.fps = 25;
@@ -564,7 +569,7 @@ absl::Status CalibrateMarkersCmd() {
   out << "# motion_eval calibrate-markers --texture=" << absl::GetFlag(FLAGS_texture)
       << " --avatar_glb=" << absl::GetFlag(FLAGS_avatar_glb) << " --frames=" << FramesFlag(200)
       << " --seed=" << absl::GetFlag(FLAGS_seed) << "\n"
-      << "# k constant(x y z) per_jaw_open(x y z), metres, head frame\n"
+      << "# k constant(x y z) per_jaw_open(x y z) (metres, head frame) noise (fraction of IOD)\n"
       << c.ToText();
   if (!out.good()) return absl::InternalError("cannot write " + out_path);
   json r = {{"renders", rep.samples},

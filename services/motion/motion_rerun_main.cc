@@ -15,6 +15,7 @@
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
 //                [--probe_embeddings] [--ir_landmark_weight=W]
 //                [--fit_prior=P] [--fit_l1_prior=P] [--fit_joint_pose=false]
+//                [--fit_noise_weighting=false]
 //                --out=performance.json
 #include <cstdio>
 #include <fstream>
@@ -78,6 +79,8 @@ ABSL_FLAG(double, fit_prior, -1, "landmark fit's L2 prior on the weights (-1: th
 ABSL_FLAG(double, fit_l1_prior, -1, "landmark fit's L1 prior on the weights (-1: the default)");
 ABSL_FLAG(bool, fit_joint_pose, avatar::fit::ExpressionFitOptions{}.joint_pose,
           "landmark fit solves the pose with the weights (false: alternates)");
+ABSL_FLAG(bool, fit_noise_weighting, avatar::fit::ExpressionFitOptions{}.weight_by_detector_noise,
+          "landmark fit weights the landmarks by the calibration's noise model");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
@@ -184,6 +187,7 @@ absl::Status Run() {
     options.landmark_fit.l1_prior = absl::GetFlag(FLAGS_fit_l1_prior);
   }
   options.landmark_fit.joint_pose = absl::GetFlag(FLAGS_fit_joint_pose);
+  options.landmark_fit.weight_by_detector_noise = absl::GetFlag(FLAGS_fit_noise_weighting);
   RETURN_IF_ERROR(options.landmark_fit.Validate());
   if (absl::GetFlag(FLAGS_ir_landmark_weight) >= 0) {
     options.inverse_rendering_landmark_weight = absl::GetFlag(FLAGS_ir_landmark_weight);
