@@ -116,14 +116,18 @@ struct Prepared {
   double iod_px;
 };
 
-// RMS over the 68 of |detected - projected(marker + offset)| / IOD.
-double RmsIod(const Prepared& p, const MarkerOffsets68& offsets) {
+// RMS over the 68 of |detected - projected(marker + offset)| / IOD; adds each landmark's
+// squared residual / IOD² to `sum_sq_iod` when given.
+double RmsIod(const Prepared& p, const MarkerOffsets68& offsets,
+              std::array<double, head::kNumLandmarks68>* sum_sq_iod = nullptr) {
   const render::Camera& cam = p.sample->camera;
   double sum = 0;
   for (int k = 0; k < head::kNumLandmarks68; ++k) {
     Eigen::Vector3d x = cam.cam_from_world * (p.marker[k] + offsets[k]);
     x.z() = std::max(x.z(), 1e-6);
-    sum += (p.sample->detected_px[k] - cam.ProjectCam(x)).squaredNorm();
+    const double sq = (p.sample->detected_px[k] - cam.ProjectCam(x)).squaredNorm();
+    sum += sq;
+    if (sum_sq_iod != nullptr) (*sum_sq_iod)[k] += sq / (p.iod_px * p.iod_px);
   }
   return std::sqrt(sum / head::kNumLandmarks68) / p.iod_px;
 }
@@ -210,15 +214,7 @@ absl::StatusOr<MarkerCalibration> CalibrateMarkers(
   // What the calibrated markers still miss, overall and per landmark (the noise model).
   std::array<double, head::kNumLandmarks68> sum_sq{};
   for (const Prepared& p : used) {
-    const MarkerOffsets68 offsets = c.OffsetsAt(p.sample->jaw_open);
-    rep.rms_iod_after += RmsIod(p, offsets);
-    const render::Camera& cam = p.sample->camera;
-    for (int k = 0; k < head::kNumLandmarks68; ++k) {
-      Eigen::Vector3d x = cam.cam_from_world * (p.marker[k] + offsets[k]);
-      x.z() = std::max(x.z(), 1e-6);
-      sum_sq[k] += (p.sample->detected_px[k] - cam.ProjectCam(x)).squaredNorm() /
-                   (p.iod_px * p.iod_px);
-    }
+    rep.rms_iod_after += RmsIod(p, c.OffsetsAt(p.sample->jaw_open), &sum_sq);
   }
   rep.rms_iod_after /= used.size();
   for (int k = 0; k < head::kNumLandmarks68; ++k) {
