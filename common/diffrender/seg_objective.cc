@@ -154,11 +154,18 @@ absl::Status LandmarkAnchor::Validate(int num_vertices) const {
   }
   const size_t k = markers.size();
   if (target_px.size() != k || (!offset_constant.empty() && offset_constant.size() != k) ||
-      (!offset_per_jaw_open.empty() && offset_per_jaw_open.size() != k)) {
+      (!offset_per_jaw_open.empty() && offset_per_jaw_open.size() != k) ||
+      (!marker_weight.empty() && marker_weight.size() != k)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "LandmarkAnchor: ", k, " markers need as many targets (got ", target_px.size(),
         ") and, when given, offsets (got ", offset_constant.size(), " and ",
-        offset_per_jaw_open.size(), ")"));
+        offset_per_jaw_open.size(), ") and marker weights (got ", marker_weight.size(), ")"));
+  }
+  for (size_t i = 0; i < marker_weight.size(); ++i) {
+    if (!(marker_weight[i] >= 0) || !std::isfinite(marker_weight[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("LandmarkAnchor: marker_weight[", i, "] must be finite and >= 0"));
+    }
   }
   for (size_t i = 0; i < k; ++i) {
     for (int j = 0; j < 3; ++j) {
@@ -256,11 +263,14 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
       marker_head_.col(k) = x;
       const Eigen::Vector3d p = cam_from_head * x;
       if (p.z() <= 1e-9) continue;  // behind the camera: no pull (the image term governs)
+      const double wk = anchor_.marker_weight.empty() ? 1.0 : anchor_.marker_weight[k];
+      const double ck = c * wk * wk;
       const Eigen::Vector2d r = camera_.ProjectCam(p) - anchor_.target_px[k];
-      lm_loss += c * r.squaredNorm();
+      lm_loss += ck * r.squaredNorm();
       const double iz = 1.0 / p.z();
-      marker_grad_cam_.col(k) << 2 * c * camera_.fx * iz * r.x(), 2 * c * camera_.fy * iz * r.y(),
-          -2 * c * iz * iz * (camera_.fx * p.x() * r.x() + camera_.fy * p.y() * r.y());
+      marker_grad_cam_.col(k) << 2 * ck * camera_.fx * iz * r.x(),
+          2 * ck * camera_.fy * iz * r.y(),
+          -2 * ck * iz * iz * (camera_.fx * p.x() * r.x() + camera_.fy * p.y() * r.y());
     }
     out->landmark_loss = lm_loss;
     out->loss += lm_loss;

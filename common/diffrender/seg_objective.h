@@ -50,10 +50,13 @@ struct LandmarkAnchor {
   std::vector<Eigen::Vector2d> target_px;            // one per marker, the camera's pixels
   std::vector<Eigen::Vector3d> offset_constant;      // empty (zero) or one per marker, metres
   std::vector<Eigen::Vector3d> offset_per_jaw_open;  // empty (zero) or one per marker
+  // Empty (all 1) or one per marker, >= 0: marker k's residual is scaled by it (its squared
+  // miss by its square), e.g. fit::MarkerCalibration::LandmarkWeights, the detector's noise.
+  std::vector<double> marker_weight;
   double scale_px = 1;  // normaliser, e.g. the targets' inter-ocular distance in pixels
   double weight = 0;    // 0: no landmark term
   // INVALID_ARGUMENT for mismatched sizes, a vertex outside [0, num_vertices), non-finite
-  // values, scale_px <= 0 or weight < 0.
+  // values, scale_px <= 0, weight < 0 or a marker_weight < 0.
   absl::Status Validate(int num_vertices) const;
 };
 

@@ -132,7 +132,8 @@ TEST_F(SegObjectiveTest, DoubleRigMatchesRig) {
 
 // The landmark term alone (smooth, so tight tolerances): the gradient with the anchor minus
 // the gradient without it, against central differences of SegEvaluation::landmark_loss, with
-// head-frame offsets linear in jawOpen (a marker calibration) included.
+// head-frame offsets linear in jawOpen (a marker calibration) and per-marker weights (the
+// detector's noise) included.
 TEST_F(SegObjectiveTest, LandmarkAnchorGradientsMatchFiniteDifferences) {
   constexpr double kLandmarkGradRelTol = 1e-4;
   const PoseParams pose = PoseFromDegrees(-2, 10, 1, Eigen::Vector3d(0.002, -0.001, 0.004));
@@ -150,6 +151,7 @@ TEST_F(SegObjectiveTest, LandmarkAnchorGradientsMatchFiniteDifferences) {
     anchor.target_px.push_back(Eigen::Vector2d(32 + 6 * normal(rng), 32 + 6 * normal(rng)));
     anchor.offset_constant.push_back(0.002 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
     anchor.offset_per_jaw_open.push_back(0.004 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)));
+    anchor.marker_weight.push_back(0.2 + 2.8 * std::uniform_real_distribution<double>()(rng));
   }
   anchor.scale_px = 20;
   anchor.weight = 3;
@@ -188,6 +190,34 @@ TEST_F(SegObjectiveTest, LandmarkAnchorGradientsMatchFiniteDifferences) {
     EXPECT_LE(std::abs(analytic - fd), 1e-3 * std::max(std::abs(fd), 1e-3))
         << rig::ArkitShapeNames()[k] << " analytic " << analytic << " fd " << fd;
   }
+  // The marker weights scale each squared miss by their square: all ones is the unweighted
+  // term, and doubling one marker's weight adds three times its unweighted share.
+  LandmarkAnchor ones = anchor, none = anchor;
+  ones.marker_weight.assign(anchor.markers.size(), 1.0);
+  none.marker_weight.clear();
+  SegEvaluation e_ones, e_none, e_doubled;
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(ones).ok());
+  ASSERT_TRUE(obj_->Evaluate(pose, w, false, &e_ones).ok());
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(none).ok());
+  ASSERT_TRUE(obj_->Evaluate(pose, w, false, &e_none).ok());
+  EXPECT_DOUBLE_EQ(e_ones.landmark_loss, e_none.landmark_loss);
+  EXPECT_NE(e_none.landmark_loss, anchored.landmark_loss);
+  LandmarkAnchor one_marker = none;
+  one_marker.markers.resize(1);
+  one_marker.target_px.resize(1);
+  one_marker.offset_constant.resize(1);
+  one_marker.offset_per_jaw_open.resize(1);
+  SegEvaluation e_one;
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(one_marker).ok());
+  ASSERT_TRUE(obj_->Evaluate(pose, w, false, &e_one).ok());
+  ones.marker_weight[0] = 2.0;
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(ones).ok());
+  ASSERT_TRUE(obj_->Evaluate(pose, w, false, &e_doubled).ok());
+  // e_one is normalised by 1 marker, the others by all of them.
+  const double share = e_one.landmark_loss / static_cast<double>(anchor.markers.size());
+  EXPECT_GT(share, 0);
+  EXPECT_NEAR(e_doubled.landmark_loss, e_none.landmark_loss + 3 * share,
+              1e-9 * e_none.landmark_loss);
   // Weight 0 removes the term.
   anchor.weight = 0;
   ASSERT_TRUE(obj_->SetLandmarkAnchor(anchor).ok());
@@ -223,6 +253,11 @@ TEST_F(SegObjectiveTest, LandmarkAnchorBadInput) {
   a.weight = -1;
   EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("weight"));
   a.weight = 1;
+  a.marker_weight = {1.0, 2.0};
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("marker weights (got 2)"));
+  a.marker_weight = {1.0, -0.5, 2.0};
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("marker_weight[1]"));
+  a.marker_weight = {1.0, 0.0, 2.0};
   EXPECT_TRUE(obj_->SetLandmarkAnchor(a).ok());
 }
 

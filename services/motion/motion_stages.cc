@@ -86,7 +86,8 @@ render::Camera CropCamera(const cv::Mat& frame, const face::Similarity2d& image_
 
 // Inverse rendering's landmark term for one frame: the landmark solve's markers (its picked
 // jaw line) with its marker calibration, pulled toward the detected landmarks in the crop's
-// pixels, normalised by their inter-ocular distance there.
+// pixels, normalised by their inter-ocular distance there, and weighted by the detector's
+// noise as the landmark fit weights them (ExpressionFitOptions::weight_by_detector_noise).
 diffrender::LandmarkAnchor CropLandmarkAnchor(const fit::ExpressionFitOptions& fit_options,
                                               const fit::ExpressionFit& fitted,
                                               const fit::Landmarks68& landmarks,
@@ -97,9 +98,13 @@ diffrender::LandmarkAnchor CropLandmarkAnchor(const fit::ExpressionFitOptions& f
   anchor.weight = weight;
   anchor.scale_px = std::max(1e-6, fit::InterOcularPx(in_crop));
   const bool calibrated = !fit_options.calibration.IsZero();
+  const fit::LandmarkWeights68 noise_weight = fit_options.weight_by_detector_noise
+                                                  ? fit_options.calibration.LandmarkWeights()
+                                                  : fit::EqualLandmarkWeights();
   for (int k : fit_options.rigid.landmarks) {
     anchor.markers.push_back(fitted.pose.markers[k]);
     anchor.target_px.push_back(in_crop[k]);
+    anchor.marker_weight.push_back(noise_weight[k]);
     if (calibrated) {
       anchor.offset_constant.push_back(fit_options.calibration.constant[k]);
       anchor.offset_per_jaw_open.push_back(fit_options.calibration.per_jaw_open[k]);
