@@ -6,7 +6,7 @@ avatar_library(avatar_regress
   DEPS avatar_util avatar_torch avatar_torch_util Eigen3::Eigen absl::status absl::statusor absl::strings
        absl::str_format)
 
-avatar_test(regress_regressor_test SRCS regressor_test.cc DEPS avatar_regress TIMEOUT 120)
+avatar_test(regress_regressor_test SRCS regressor_test.cc DEPS avatar_regress TIMEOUT 240)
 
 # Speed: Predict latency at batch 1 / 64 and training step time (README.md "Numbers").
 avatar_benchmark(regress_bench SRCS regress_bench.cc DEPS avatar_regress)

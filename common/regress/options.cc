@@ -71,6 +71,9 @@ absl::Status RegressorOptions::Validate() const {
     return Invalid(
         absl::StrCat("real_landmark_weight = ", real_landmark_weight, " must be >= 0"));
   }
+  if (!std::isfinite(real_label_weight) || real_label_weight < 0) {
+    return Invalid(absl::StrCat("real_label_weight = ", real_label_weight, " must be >= 0"));
+  }
   if (num_threads < 0) {
     return Invalid(absl::StrCat("num_threads = ", num_threads, " must be >= 0 (0 = all cores)"));
   }

@@ -30,9 +30,9 @@ absl::Status Bad(absl::string_view what) {
   return absl::InvalidArgumentError(absl::StrCat("regressor training data: ", what));
 }
 
-absl::Status CheckAngle(double deg, const char* name, size_t i) {
+absl::Status CheckAngle(double deg, const char* set, const char* name, size_t i) {
   if (!std::isfinite(deg)) {
-    return Bad(absl::StrCat("synthetic[", i, "].", name, " is not finite"));
+    return Bad(absl::StrCat(set, "[", i, "].", name, " is not finite"));
   }
   return absl::OkStatus();
 }
@@ -59,9 +59,9 @@ absl::Status CheckInputs(const Embeddings& se, const std::vector<SyntheticExampl
   }
   for (size_t i = 0; i < syn.size(); ++i) {
     const SyntheticExample& s = syn[i];
-    RETURN_IF_ERROR(CheckAngle(s.pitch_deg, "pitch_deg", i));
-    RETURN_IF_ERROR(CheckAngle(s.yaw_deg, "yaw_deg", i));
-    RETURN_IF_ERROR(CheckAngle(s.roll_deg, "roll_deg", i));
+    RETURN_IF_ERROR(CheckAngle(s.pitch_deg, "synthetic", "pitch_deg", i));
+    RETURN_IF_ERROR(CheckAngle(s.yaw_deg, "synthetic", "yaw_deg", i));
+    RETURN_IF_ERROR(CheckAngle(s.roll_deg, "synthetic", "roll_deg", i));
     if (s.weights.size() != kNumControls) {
       return Bad(absl::StrCat("synthetic[", i, "].weights has ", s.weights.size(),
                               " entries, expected ", kNumControls));
@@ -74,8 +74,18 @@ absl::Status CheckInputs(const Embeddings& se, const std::vector<SyntheticExampl
     }
   }
   for (size_t i = 0; i < real.size(); ++i) {
-    if (!real[i].landmarks.allFinite()) {
+    const RealExample& r = real[i];
+    if (!r.landmarks.allFinite()) {
       return Bad(absl::StrCat("real[", i, "].landmarks contains NaN or infinite values"));
+    }
+    if (!r.labelled) continue;
+    RETURN_IF_ERROR(CheckAngle(r.pitch_deg, "real", "pitch_deg", i));
+    RETURN_IF_ERROR(CheckAngle(r.yaw_deg, "real", "yaw_deg", i));
+    RETURN_IF_ERROR(CheckAngle(r.roll_deg, "real", "roll_deg", i));
+    if (r.weights.size() != kNumControls || !r.weights.allFinite() ||
+        r.weights.minCoeff() < 0 || r.weights.maxCoeff() > 1) {
+      return Bad(absl::StrCat("real[", i, "] is labelled: its weights need ", kNumControls,
+                              " entries, finite and in [0, 1] (got ", r.weights.size(), ")"));
     }
   }
   return absl::OkStatus();
@@ -104,6 +114,32 @@ double ToUnit(double deg, double range_deg, bool* clamped) {
 }
 double FromUnit(float u, double range_deg) { return (2.0 * u - 1.0) * range_deg; }
 
+// The examples' pose (normalised to [0, 1]) and jaw / expression controls as tensors;
+// *clamped counts the examples with an angle outside its range.
+void LabelTensors(const std::vector<SyntheticExample>& examples, const RegressorOptions& options,
+                  torch::Tensor* pose, torch::Tensor* jaw, torch::Tensor* expression,
+                  int* clamped_count) {
+  const int64_t n = static_cast<int64_t>(examples.size());
+  *pose = torch::empty({n, kPoseDim});
+  *jaw = torch::empty({n, kJawDim});
+  *expression = torch::empty({n, kExpressionDim});
+  for (int64_t i = 0; i < n; ++i) {
+    const SyntheticExample& s = examples[i];
+    float* p = pose->data_ptr<float>() + i * kPoseDim;
+    bool clamped = false;
+    p[0] = ToUnit(s.pitch_deg, options.pitch_range_deg, &clamped);
+    p[1] = ToUnit(s.yaw_deg, options.yaw_range_deg, &clamped);
+    p[2] = ToUnit(s.roll_deg, options.roll_range_deg, &clamped);
+    *clamped_count += clamped ? 1 : 0;
+    for (int k = 0; k < kJawDim; ++k) {
+      jaw->data_ptr<float>()[i * kJawDim + k] = s.weights[JawControls()[k]];
+    }
+    for (int k = 0; k < kExpressionDim; ++k) {
+      expression->data_ptr<float>()[i * kExpressionDim + k] = s.weights[ExpressionControls()[k]];
+    }
+  }
+}
+
 }  // namespace
 
 struct Regressor::Impl {
@@ -125,7 +161,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
   auto impl = std::make_unique<Impl>();
   impl->num_threads = options.num_threads;
   absl::StatusOr<TrainingReport> report = absl::InternalError("not run");
-  int clamped_poses = 0;
+  int clamped_poses = 0, real_labelled = 0;
   RETURN_IF_ERROR(TorchCall("regressor training", [&] {
     SetTorchThreads(options.num_threads);
     const int dim = static_cast<int>(synthetic_embeddings.cols());
@@ -143,32 +179,30 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
 
     TrainingTensors d;
     d.synthetic_e = nets.Standardize(se);
-    const int64_t n = static_cast<int64_t>(synthetic.size());
-    d.pose = torch::empty({n, kPoseDim});
-    d.jaw = torch::empty({n, kJawDim});
-    d.expression = torch::empty({n, kExpressionDim});
+    LabelTensors(synthetic, options, &d.pose, &d.jaw, &d.expression, &clamped_poses);
     std::vector<const NormalizedLandmarks*> m;
-    for (int64_t i = 0; i < n; ++i) {
-      const SyntheticExample& s = synthetic[i];
-      float* p = d.pose.data_ptr<float>() + i * kPoseDim;
-      bool clamped = false;
-      p[0] = ToUnit(s.pitch_deg, options.pitch_range_deg, &clamped);
-      p[1] = ToUnit(s.yaw_deg, options.yaw_range_deg, &clamped);
-      p[2] = ToUnit(s.roll_deg, options.roll_range_deg, &clamped);
-      clamped_poses += clamped ? 1 : 0;
-      for (int k = 0; k < kJawDim; ++k) {
-        d.jaw.data_ptr<float>()[i * kJawDim + k] = s.weights[JawControls()[k]];
-      }
-      for (int k = 0; k < kExpressionDim; ++k) {
-        d.expression.data_ptr<float>()[i * kExpressionDim + k] =
-            s.weights[ExpressionControls()[k]];
-      }
-      m.push_back(&s.landmarks);
-    }
+    for (const SyntheticExample& s : synthetic) m.push_back(&s.landmarks);
     d.synthetic_m = LandmarkTensor(m);
     m.clear();
     for (const RealExample& r : real) m.push_back(&r.landmarks);
     d.real_m = LandmarkTensor(m);
+    // Pseudo-labels (unlabelled rows: zeros, masked out).
+    std::vector<SyntheticExample> real_labels(real.size());
+    d.real_labelled = torch::zeros({static_cast<int64_t>(real.size())});
+    for (size_t i = 0; i < real.size(); ++i) {
+      SyntheticExample& l = real_labels[i];
+      l.weights = Eigen::VectorXf::Zero(kNumControls);
+      if (!real[i].labelled) continue;
+      l.pitch_deg = real[i].pitch_deg;
+      l.yaw_deg = real[i].yaw_deg;
+      l.roll_deg = real[i].roll_deg;
+      l.weights = real[i].weights;
+      d.real_labelled.data_ptr<float>()[i] = 1.f;
+      ++real_labelled;
+    }
+    int real_clamped = 0;
+    LabelTensors(real_labels, options, &d.real_pose, &d.real_jaw, &d.real_expression,
+                 &real_clamped);
     d.real_e = real.empty() ? torch::empty({0, dim})
                             : nets.Standardize(EmbeddingTensor(real_embeddings));
     report = RunStages(nets, d, cancel, progress);
@@ -178,6 +212,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
   if (!report.ok()) return report.status();
   impl->report = *report;
   impl->report.synthetic_poses_clamped = clamped_poses;
+  impl->report.real_labelled = real_labelled;
   return std::unique_ptr<Regressor>(new Regressor(std::move(impl)));
 }
 

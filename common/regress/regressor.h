@@ -53,6 +53,11 @@ struct RegressorOptions {
   double landmark_delta = 0.01;
   // Stage 3: weight of the real-set hinge term relative to the synthetic terms.
   double real_landmark_weight = 1.0;
+  // Stage 3: weight of the supervised terms L_P, L_J, L_W (the predicted-conditioning path)
+  // on the real frames that carry a pseudo-label (RealExample::labelled, another solver's
+  // answer for the frame), relative to the synthetic terms. 0: off (METHOD.md §9 has only
+  // the landmark hinge on real frames).
+  double real_label_weight = 0.0;
   uint64_t seed = 1;
   int num_threads = 0;  // torch intra-op threads; 0 = all cores
   absl::Status Validate() const;
@@ -66,9 +71,14 @@ struct SyntheticExample {
   NormalizedLandmarks landmarks;   // m for this sample (projected rig landmarks in the crop)
 };
 
-// A real frame: its embedding and the detector's landmarks in the aligned crop.
+// A real frame: its embedding and the detector's landmarks in the aligned crop; optionally
+// a pseudo-label, another solver's pose and weights for the frame (same conventions as
+// SyntheticExample), which stage 3 fits with RegressorOptions::real_label_weight.
 struct RealExample {
   NormalizedLandmarks landmarks;
+  bool labelled = false;
+  double pitch_deg = 0, yaw_deg = 0, roll_deg = 0;  // when labelled
+  Eigen::VectorXf weights;                           // when labelled: kNumControls, in [0, 1]
 };
 
 struct Prediction {
@@ -83,6 +93,9 @@ struct TrainingReport {
   double stage2_landmark_hinge = 0;
   double stage3_pose = 0, stage3_jaw = 0, stage3_expression = 0;
   double stage3_synthetic_hinge = 0, stage3_real_hinge = 0;
+  // L_P + L_J + L_W on the labelled real frames (0 without labels or weight).
+  double stage3_real_label = 0;
+  int real_labelled = 0;  // real examples with a pseudo-label
   double seconds = 0;
   // Synthetic samples whose pose was outside +-range on some angle; their pose targets were
   // clamped to the range (the sigmoid outputs cannot represent more).

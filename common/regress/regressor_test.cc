@@ -2,8 +2,10 @@
 // out-of-range yaw, serialisation, determinism, thread safety and input checks.
 #include "common/regress/regressor.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <random>
 #include <thread>
 
 #include "gmock/gmock.h"
@@ -304,6 +306,67 @@ TEST(RegressorStage3Test, FineTuningOnRealLandmarksReducesLargeYawError) {
   EXPECT_GT((*after)->report().stage3_real_hinge, 0);
 }
 
+// Real frames whose embeddings are not the synthetic ones' (half of each real embedding is
+// another column's value, plus an offset: the domain gap of an imperfect swap). With pseudo-labels on the real frames (the truth with a landmark
+// solver's size of error), stage 3 learns the shifted domain; the test set is drawn apart
+// (held out) and shifted alike.
+TEST(RegressorStage3Test, PseudoLabelsOnRealFramesBridgeADomainGap) {
+  toy::ToyProblem problem;
+  Embeddings syn_e, real_e, test_e;
+  std::vector<SyntheticExample> syn, real_truth, test;
+  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
+  problem.Draw(600, toy::Sampling(), &real_e, &real_truth);
+  problem.Draw(300, toy::Sampling(), &test_e, &test);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> g(0, 1);
+  const int dim = static_cast<int>(syn_e.cols());
+  Eigen::RowVectorXf offset(dim);
+  for (int c = 0; c < dim; ++c) offset[c] = 0.5f * g(rng);
+  std::vector<int> perm(dim);
+  for (int c = 0; c < dim; ++c) perm[c] = c;
+  std::shuffle(perm.begin(), perm.end(), rng);
+  for (Embeddings* e : {&real_e, &test_e}) {
+    const Embeddings orig = *e;
+    for (int c = 0; c < dim; ++c) e->col(c) = 0.2f * orig.col(c) + 0.8f * orig.col(perm[c]);
+    e->rowwise() += offset;
+  }
+  std::vector<RealExample> real = AsReal(real_truth);
+  for (size_t i = 0; i < real.size(); ++i) {
+    RealExample& r = real[i];
+    if (i % 5 == 0) continue;  // some frames have no label (no landmark solve)
+    r.labelled = true;
+    r.pitch_deg = real_truth[i].pitch_deg + g(rng);
+    r.yaw_deg = real_truth[i].yaw_deg + g(rng);
+    r.roll_deg = real_truth[i].roll_deg + g(rng);
+    r.weights = real_truth[i].weights;
+    for (int c = 0; c < kNumControls; ++c) {
+      r.weights[c] = std::clamp(r.weights[c] + 0.03f * g(rng), 0.f, 1.f);
+    }
+  }
+  RegressorOptions o = SmallOptions();
+  o.stage3_steps = 600;
+  absl::StatusOr<std::unique_ptr<Regressor>> hinge_only =
+      Regressor::Train(syn_e, syn, real_e, real, o);
+  ASSERT_TRUE(hinge_only.ok()) << hinge_only.status();
+  o.real_label_weight = 5;
+  absl::StatusOr<std::unique_ptr<Regressor>> labelled =
+      Regressor::Train(syn_e, syn, real_e, real, o);
+  ASSERT_TRUE(labelled.ok()) << labelled.status();
+  const Metrics m0 = Evaluate(*(*hinge_only)->Predict(test_e), test);
+  const Metrics m1 = Evaluate(*(*labelled)->Predict(test_e), test);
+  std::cout << "shifted real, hinge only: " << m0 << "\nshifted real, pseudo-labels: " << m1
+            << "\nstage 3 real label loss " << (*labelled)->report().stage3_real_label << "\n";
+  EXPECT_EQ((*labelled)->report().real_labelled, 480);
+  EXPECT_GT((*labelled)->report().stage3_real_label, 0);
+  EXPECT_EQ((*hinge_only)->report().stage3_real_label, 0);
+  // Measured (this seed, 600 stage-3 steps): jaw MAE 0.087 -> 0.073 (1.2x), weight RMSE
+  // 0.201 -> 0.148 (1.36x), pose 3.44 -> 3.29 deg (the landmark hinge already carries the
+  // toy's pose).
+  EXPECT_LT(m1.jaw_mae * 1.08, m0.jaw_mae);
+  EXPECT_LT(m1.weight_rmse * 1.1, m0.weight_rmse);
+  EXPECT_LT(m1.pose_mae_deg, 1.05 * m0.pose_mae_deg);
+}
+
 class RegressorInputTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -344,6 +407,29 @@ TEST_F(RegressorInputTest, WrongWeightCountIsInvalidArgument) {
   const absl::Status s = TrainStatus();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(s.message(), HasSubstr("synthetic[3].weights has 51 entries"));
+}
+
+TEST_F(RegressorInputTest, BadPseudoLabelIsInvalidArgument) {
+  real_e_ = e_.topRows(3);
+  real_.resize(3);
+  for (RealExample& r : real_) r.landmarks.setConstant(0.5f);
+  real_[1].labelled = true;
+  real_[1].weights = Eigen::VectorXf::Constant(kNumControls, 0.5f);
+  EXPECT_TRUE(TrainStatus().ok());
+  real_[1].weights[4] = 1.5f;
+  absl::Status s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("real[1] is labelled"));
+  real_[1].weights.resize(10);
+  EXPECT_THAT(TrainStatus().message(), HasSubstr("real[1] is labelled"));
+  real_[1].weights = Eigen::VectorXf::Constant(kNumControls, 0.5f);
+  real_[1].yaw_deg = std::nan("");
+  s = TrainStatus();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("real[1].yaw_deg is not finite"));
+  o_.real_label_weight = -1;
+  real_[1].yaw_deg = 0;
+  EXPECT_THAT(TrainStatus().message(), HasSubstr("real_label_weight"));
 }
 
 TEST_F(RegressorInputTest, NanIsInvalidArgument) {

@@ -204,7 +204,9 @@ class Runner {
         nets_.PoseJawExpressionParameters(),
         torch::optim::AdamOptions(o_.learning_rate * o_.stage3_learning_rate_scale));
     const bool has_real = d_.real_e.defined() && d_.real_e.size(0) > 0;
-    Tail pose, jaw, expr, syn_hinge, real_hinge;
+    const bool use_labels = has_real && o_.real_label_weight > 0 &&
+                            d_.real_labelled.defined() && d_.real_labelled.sum().item<float>() > 0;
+    Tail pose, jaw, expr, syn_hinge, real_hinge, real_label;
     double last = 0;
     for (int step = 0; step < o_.stage3_steps; ++step) {
       if (absl::Status s = Tick(3, step, o_.stage3_steps, last); !s.ok()) return s;
@@ -224,6 +226,20 @@ class Runner {
             Hinge(nets_.Landmarks(p, j, w), d_.real_m.index_select(0, k), o_.landmark_delta);
         loss = loss + o_.real_landmark_weight * hr;
         real_hinge.Add(hr.item<double>());
+        if (use_labels) {
+          // L_P + L_J + L_W per row, masked to the labelled rows of the batch.
+          const torch::Tensor mask = d_.real_labelled.index_select(0, k);
+          const torch::Tensor per_row =
+              (p - d_.real_pose.index_select(0, k)).pow(2).sum(1) +
+              (j - d_.real_jaw.index_select(0, k)).pow(2).sum(1) +
+              (w - d_.real_expression.index_select(0, k)).pow(2).sum(1);
+          const torch::Tensor count = mask.sum();
+          if (count.item<float>() > 0) {
+            const torch::Tensor lr = (per_row * mask).sum() / count;
+            loss = loss + o_.real_label_weight * lr;
+            real_label.Add(lr.item<double>());
+          }
+        }
       }
       adam.zero_grad();
       loss.backward();
@@ -239,6 +255,7 @@ class Runner {
     r.stage3_expression = expr.Mean();
     r.stage3_synthetic_hinge = syn_hinge.Mean();
     r.stage3_real_hinge = real_hinge.Mean();
+    r.stage3_real_label = real_label.Mean();
     return absl::OkStatus();
   }
 

@@ -21,6 +21,9 @@ struct TrainingTensors {
   torch::Tensor synthetic_m;    // [N, 136]
   torch::Tensor real_e;         // [M, D], standardised; M may be 0
   torch::Tensor real_m;         // [M, 136]
+  // Pseudo-labels of the real rows, as pose / jaw / expression; real_labelled [M] is 1 where
+  // a row has one (0: its label rows are zeros and unused).
+  torch::Tensor real_pose, real_jaw, real_expression, real_labelled;
 };
 
 // Runs stages 1-3 on nets (built from options and holding the embedding statistics).

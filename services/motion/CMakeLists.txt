@@ -7,10 +7,13 @@ avatar_library(avatar_motion
        avatar_head avatar_render avatar_diffrender avatar_deepfake avatar_face
        nlohmann_json::nlohmann_json)
 
+# The --fit_* flags of the two evaluation tools below.
+avatar_library(avatar_motion_fit_flags SRCS fit_flags.cc DEPS avatar_fit absl::flags)
+
 # Synthetic ground-truth evaluation of the motion solvers (issue #7).
 add_executable(motion_eval motion_eval_main.cc)
-target_link_libraries(motion_eval PRIVATE avatar_motion avatar_motion_metrics avatar_face avatar_texture absl::flags
-                      absl::flags_parse)
+target_link_libraries(motion_eval PRIVATE avatar_motion avatar_motion_fit_flags avatar_motion_metrics avatar_face
+                      avatar_texture absl::flags absl::flags_parse)
 
 avatar_test(motion_regress_data_test SRCS regress_data_test.cc DEPS avatar_motion TIMEOUT 60)
 avatar_test(motion_head_calibration_test SRCS head_calibration_test.cc DEPS avatar_motion TIMEOUT 60)
@@ -20,4 +23,5 @@ avatar_benchmark(regress_chain_bench SRCS regress_chain_bench.cc DEPS avatar_mot
 
 # Re-runs regress + solve of a finished regressor job with other regressor options.
 add_executable(motion_rerun motion_rerun_main.cc)
-target_link_libraries(motion_rerun PRIVATE avatar_motion avatar_training absl::flags absl::flags_parse)
+target_link_libraries(motion_rerun PRIVATE avatar_motion avatar_motion_fit_flags avatar_training absl::flags
+                      absl::flags_parse)

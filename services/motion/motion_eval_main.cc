@@ -5,7 +5,7 @@
 //              through random sparse keyframes of the §7 sampler every --key_every frames,
 //              jawOpen redrawn on --jaw_open_fraction of them), 640x480, as D/clip.mp4 plus
 //              D/truth.json (performance JSON, time_s = i / fps).
-//   compare    --truth=truth.json --solved=performance.json [--smooth]
+//   compare    --truth=truth.json --solved=performance.json [--smooth] [--held_out_every=N]
 //              JSON of CompareToTruth + Jitter (no --truth: jitter only, e.g. a still clip).
 //   still-clip --image=face.png | --video=V --frame_index=K, --frames=50 --fps=25 --out=still.mp4
 //              One real frame repeated with per-frame sensor noise (+ optional sub-pixel
@@ -54,6 +54,7 @@
 #include "common/rig/arkit.h"
 #include "common/texture/texture_image.h"
 #include "common/util/status_macros.h"
+#include "services/motion/fit_flags.h"
 #include "services/motion/head_calibration.h"
 #include "services/motion/motion_head.h"
 
@@ -73,6 +74,10 @@ ABSL_FLAG(std::string, fourcc, "avc1", "video codec (fallback mp4v when it canno
 ABSL_FLAG(std::string, truth, "", "compare: ground-truth performance JSON");
 ABSL_FLAG(std::string, solved, "", "compare: solved performance JSON");
 ABSL_FLAG(bool, smooth, false, "compare: also score the solve after SmoothPerformance");
+ABSL_FLAG(int, held_out_every, 0,
+          "compare: also score apart the frames the regressor holds out of its training "
+          "(frame i with i % N == N / 2; MotionStageOptions::regress_holdout_every, 10, when "
+          "every frame has a usable face) and the others; 0: no split");
 ABSL_FLAG(double, pose_sigma_frames, avatar::motion::TemporalFilterOptions{}.pose_sigma_frames,
           "compare --smooth: pose Gaussian sigma (frames)");
 ABSL_FLAG(double, weights_sigma_frames,
@@ -87,19 +92,9 @@ ABSL_FLAG(std::string, out, "", "still-clip: output video path; calibrate-marker
 ABSL_FLAG(std::string, avatar_glb, "",
           "make-clip, direct, calibrate-markers: render this avatar GLB (its mesh and texture) "
           "instead of the template with --texture");
-ABSL_FLAG(double, fit_prior, -1,
-          "direct: ExpressionFitOptions.prior (L2 on the weights); -1 = the library default");
-ABSL_FLAG(double, fit_l1_prior, -1,
-          "direct: ExpressionFitOptions.l1_prior (L1 on the weights); -1 = the library default");
 ABSL_FLAG(bool, fit_start_at_truth, false,
           "direct: start each fit at the true pose and weights (a diagnostic: does the solve "
           "leave the truth for a lower cost?)");
-ABSL_FLAG(int, fit_rounds, -1, "direct: ExpressionFitOptions.rounds; -1 = the library default");
-ABSL_FLAG(bool, fit_joint_pose, avatar::fit::ExpressionFitOptions{}.joint_pose,
-          "direct: ExpressionFitOptions.joint_pose (pose solved with the weights)");
-ABSL_FLAG(bool, fit_noise_weighting, avatar::fit::ExpressionFitOptions{}.weight_by_detector_noise,
-          "direct: ExpressionFitOptions.weight_by_detector_noise (landmarks weighted by the "
-          "calibration's noise model)");
 ABSL_FLAG(std::string, marker_calibration, "none",
           "direct: the landmark fitter's marker calibration: none (plain marker definitions), "
           "head (TrackMotion's: renders of the same head at other poses) or a table file from "
@@ -378,6 +373,25 @@ absl::Status Compare() {
       ASSIGN_OR_RETURN(motion::TruthComparison cs, motion::CompareToTruth(truth, smoothed));
       r["smoothed_truth"] = ComparisonJson(cs);
     }
+    if (const int every = absl::GetFlag(FLAGS_held_out_every); every > 1) {
+      if (truth.frames.size() != solved.frames.size()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "--held_out_every needs the truth and the solve frame for frame (", truth.frames.size(),
+            " vs ", solved.frames.size(), " frames)"));
+      }
+      for (const bool held : {true, false}) {
+        motion::Performance t = truth, s = solved;
+        t.frames.clear();
+        s.frames.clear();
+        for (size_t i = 0; i < truth.frames.size(); ++i) {
+          if ((static_cast<int>(i) % every == every / 2) != held) continue;
+          t.frames.push_back(truth.frames[i]);
+          s.frames.push_back(solved.frames[i]);
+        }
+        ASSIGN_OR_RETURN(motion::TruthComparison c, motion::CompareToTruth(t, s));
+        r[held ? "held_out_truth" : "trained_truth"] = ComparisonJson(c);
+      }
+    }
   }
   std::cout << r.dump(1) << "\n";
   return absl::OkStatus();
@@ -482,11 +496,7 @@ absl::Status Direct() {
                    RandomFrames(FramesFlag(60), absl::GetFlag(FLAGS_seed)));
   fit::ExpressionFitOptions fo;
   ASSIGN_OR_RETURN(fo.calibration, CalibrationFlag(head));
-  if (absl::GetFlag(FLAGS_fit_prior) >= 0) fo.prior = absl::GetFlag(FLAGS_fit_prior);
-  if (absl::GetFlag(FLAGS_fit_l1_prior) >= 0) fo.l1_prior = absl::GetFlag(FLAGS_fit_l1_prior);
-  if (absl::GetFlag(FLAGS_fit_rounds) >= 0) fo.rounds = absl::GetFlag(FLAGS_fit_rounds);
-  fo.joint_pose = absl::GetFlag(FLAGS_fit_joint_pose);
-  fo.weight_by_detector_noise = absl::GetFlag(FLAGS_fit_noise_weighting);
+  RETURN_IF_ERROR(ApplyFitFlags(&fo));
   RETURN_IF_ERROR(fo.Validate());
   motion::Performance truth, solved;
   truth.fps = solved.fps = 25;

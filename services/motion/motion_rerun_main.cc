@@ -10,11 +10,13 @@
 //
 //   motion_rerun --data_dir=D --job=job_… [--tag=t] [--solver=S] [--stage3_steps=N]
 //                [--stage1_steps=N] [--stage2_steps=N] [--real_landmark_weight=W]
+//                [--real_label_weight=W [--real_label_max_rms_iod=R]]
+//                [--regressor_reads_input_latent]
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
 //                [--probe_embeddings] [--ir_landmark_weight=W]
-//                [--fit_prior=P] [--fit_l1_prior=P] [--fit_joint_pose=false]
+//                [--fit_prior=P] [--fit_l1_prior=P] [--fit_rounds=N] [--fit_joint_pose=false]
 //                [--fit_noise_weighting=false]
 //                --out=performance.json
 #include <cstdio>
@@ -34,6 +36,7 @@
 #include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
 #include "common/util/torch_cpu_cache.h"
+#include "services/motion/fit_flags.h"
 #include "services/motion/motion_stages.h"
 #include "services/motion/regress_data.h"
 #include "services/stage/stage_io.h"
@@ -49,6 +52,13 @@ ABSL_FLAG(int, stage2_steps, -1, "override the regressor's stage-2 steps");
 ABSL_FLAG(int, stage3_steps, -1, "override the regressor's stage-3 steps (0 = no real fine-tune)");
 ABSL_FLAG(double, real_landmark_weight, -1,
           "override the stage-3 real hinge weight (with calibrated labels too)");
+ABSL_FLAG(double, real_label_weight, -1,
+          "override the stage-3 weight of the landmark solver's pseudo-labels on real frames "
+          "(0 = off)");
+ABSL_FLAG(bool, regressor_reads_input_latent, avatar::MotionStageOptions{}.regressor_reads_input_latent,
+          "the regressor reads [E(D_S(E(I))), E(I)] instead of E(D_S(E(I)))");
+ABSL_FLAG(double, real_label_max_rms_iod, -1,
+          "override the fit RMS / IOD above which a real frame gets no pseudo-label");
 ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised crop units)");
 ABSL_FLAG(std::string, avatar_key, "",
           "store key of the avatar GLB the job tracked with (e.g. tenants/default/jobs/"
@@ -75,12 +85,6 @@ ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
           "keeps the default)");
-ABSL_FLAG(double, fit_prior, -1, "landmark fit's L2 prior on the weights (-1: the default)");
-ABSL_FLAG(double, fit_l1_prior, -1, "landmark fit's L1 prior on the weights (-1: the default)");
-ABSL_FLAG(bool, fit_joint_pose, avatar::fit::ExpressionFitOptions{}.joint_pose,
-          "landmark fit solves the pose with the weights (false: alternates)");
-ABSL_FLAG(bool, fit_noise_weighting, avatar::fit::ExpressionFitOptions{}.weight_by_detector_noise,
-          "landmark fit weights the landmarks by the calibration's noise model");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
@@ -182,13 +186,14 @@ absl::Status Run() {
     ro.real_landmark_weight = absl::GetFlag(FLAGS_real_landmark_weight);
     options.calibrated_real_landmark_weight = ro.real_landmark_weight;
   }
-  if (absl::GetFlag(FLAGS_fit_prior) >= 0) options.landmark_fit.prior = absl::GetFlag(FLAGS_fit_prior);
-  if (absl::GetFlag(FLAGS_fit_l1_prior) >= 0) {
-    options.landmark_fit.l1_prior = absl::GetFlag(FLAGS_fit_l1_prior);
+  if (absl::GetFlag(FLAGS_real_label_weight) >= 0) {
+    ro.real_label_weight = absl::GetFlag(FLAGS_real_label_weight);
   }
-  options.landmark_fit.joint_pose = absl::GetFlag(FLAGS_fit_joint_pose);
-  options.landmark_fit.weight_by_detector_noise = absl::GetFlag(FLAGS_fit_noise_weighting);
-  RETURN_IF_ERROR(options.landmark_fit.Validate());
+  options.regressor_reads_input_latent = absl::GetFlag(FLAGS_regressor_reads_input_latent);
+  if (absl::GetFlag(FLAGS_real_label_max_rms_iod) >= 0) {
+    options.real_label_max_rms_iod = absl::GetFlag(FLAGS_real_label_max_rms_iod);
+  }
+  RETURN_IF_ERROR(ApplyFitFlags(&options.landmark_fit));
   if (absl::GetFlag(FLAGS_ir_landmark_weight) >= 0) {
     options.inverse_rendering_landmark_weight = absl::GetFlag(FLAGS_ir_landmark_weight);
   }

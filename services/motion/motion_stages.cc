@@ -240,6 +240,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(std::string regressor_key, ctx.Input("regress.model"));
   ASSIGN_OR_RETURN(std::string regressor_bytes, ctx.store->Get(regressor_key));
   ASSIGN_OR_RETURN(auto regressor, regress::Regressor::FromBytes(regressor_bytes, options.regressor.num_threads));
+  ASSIGN_OR_RETURN(const EmbeddingKind kind, EmbeddingKindOf(regressor->embedding_dim(), *seg_model));
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
   // The regressor's landmarks are in the definition its labels used (the regress stage's
   // marker calibration, when it ran one): place the head against the same markers.
@@ -267,7 +268,8 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     const size_t end = std::min(crops.size(), i + kBatch);
     std::vector<cv::Mat> batch(crops.begin() + i, crops.begin() + end);
     const auto t0 = std::chrono::steady_clock::now();
-    ASSIGN_OR_RETURN(regress::Embeddings e, SegmentationEmbeddings(*seg_model, batch, kBatch));
+    ASSIGN_OR_RETURN(regress::Embeddings e,
+                     SegmentationEmbeddings(*seg_model, batch, kBatch, kind));
     ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e));
     chain_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     predictions.insert(predictions.end(), p.begin(), p.end());

@@ -42,7 +42,9 @@ struct MotionStageOptions {
   // written). Where the segmentation deepfake's swap is wrong, the image term alone walks
   // away from a good landmark solve: on two synthetic avatar clips pose MAE 9.9° / 4.4° with
   // the image alone, 0.90° / 1.37° at 1000 (chosen on the second clip among 10, 100, 1000;
-  // docs/PERFORMANCE.md "Inverse rendering with a landmark term").
+  // docs/PERFORMANCE.md "Inverse rendering with a landmark term"). Each landmark is weighted
+  // by the detector's noise as landmark_fit weights it (weight_by_detector_noise).
+  // Since session 12: 0.42° / 0.59°, jawOpen 0.060 / 0.045.
   double inverse_rendering_landmark_weight = 1000;
   fit::ExpressionFitOptions landmark_fit;
   // Calibrates landmark_fit's markers to dlib on renders of the avatar (its mesh and texture)
@@ -60,11 +62,17 @@ struct MotionStageOptions {
   // The stage-3 real-frame hinge weighs 50x with delta 0.003: on motion_eval's synthetic
   // clip (docs/PERFORMANCE.md) the library defaults (1x, 0.01) left a 16° yaw bias on real
   // crops; these gave the lowest held-out landmark error of the settings tried.
+  // Stage 3 also fits the landmark solver's pose and weights on the training frames
+  // (pseudo-labels, real_label_max_rms_iod below) at 50x: the segmentation swap of a real
+  // frame is not the synthetic render its embedding is read as, and the hinge alone left
+  // a 3.5° pose error on an avatar's synthetic clip; 50x gave the lowest held-out landmark
+  // error of 0, 1, 5, 20, 50 and 200x (docs/PERFORMANCE.md, "pseudo-labels").
   regress::RegressorOptions regressor = [] {
     regress::RegressorOptions o;
     o.num_threads = 1;
     o.real_landmark_weight = 50;
     o.landmark_delta = 0.003;
+    o.real_label_weight = 50;
     return o;
   }();
   // The stage-3 real hinge weight instead, when the synthetic landmark labels are calibrated
@@ -73,6 +81,14 @@ struct MotionStageOptions {
   // held-out landmark error of 1, 3, 10, 20, 50 and 200x on an avatar's synthetic clip
   // (docs/PERFORMANCE.md, "calibrated labels").
   double calibrated_real_landmark_weight = 1.0;
+  // The regressor reads [E(D_S(E(I))), E(I)] instead of METHOD.md §9's E(D_S(E(I))) alone
+  // (the chain computes E(I) anyway; the solve reads the kind off the trained regressor).
+  // Off: on two avatar clips jawOpen 0.193 -> 0.074 on one and 0.156 -> 0.285 on the other
+  // (docs/PERFORMANCE.md, session 12).
+  bool regressor_reads_input_latent = false;
+  // Pseudo-labels for stage 3 (regressor.real_label_weight > 0): the landmark solver's pose
+  // and weights on the training frames whose fit RMS is at most this (fraction of the IOD).
+  double real_label_max_rms_iod = 0.1;
   // Every this many usable frames one is kept out of the regressor's training; the solve
   // report gives the landmark error on those frames separately (<= 1: none held out).
   int regress_holdout_every = 10;

@@ -17,12 +17,28 @@ namespace avatar {
 
 absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::DeepfakeModel& model,
                                                            const std::vector<cv::Mat>& crops,
-                                                           int batch_size) {
-  if (crops.empty()) return regress::Embeddings(0, model.options().latent_dim);
+                                                           int batch_size, EmbeddingKind kind) {
+  const int d = model.options().latent_dim;
+  const bool both = kind == EmbeddingKind::kSwapAndInput;
+  if (crops.empty()) return regress::Embeddings(0, both ? 2 * d : d);
   ASSIGN_OR_RETURN(deepfake::Latents first, model.Encode(crops, batch_size));
   ASSIGN_OR_RETURN(std::vector<cv::Mat> seg, model.DecodeB(first, batch_size));
   ASSIGN_OR_RETURN(deepfake::Latents second, model.Encode(seg, batch_size));
-  return regress::Embeddings(second);
+  if (!both) return regress::Embeddings(second);
+  regress::Embeddings e(second.rows(), 2 * d);
+  e.leftCols(d) = second;
+  e.rightCols(d) = first;
+  return e;
+}
+
+absl::StatusOr<EmbeddingKind> EmbeddingKindOf(int regressor_embedding_dim,
+                                              const deepfake::DeepfakeModel& model) {
+  const int d = model.options().latent_dim;
+  if (regressor_embedding_dim == d) return EmbeddingKind::kSwap;
+  if (regressor_embedding_dim == 2 * d) return EmbeddingKind::kSwapAndInput;
+  return absl::FailedPreconditionError(
+      absl::StrCat("the regressor reads ", regressor_embedding_dim,
+                   "-wide embeddings; this deepfake's latent is ", d, " wide"));
 }
 
 regress::NormalizedLandmarks CropLandmarks(const face::Landmarks2d& image_px,

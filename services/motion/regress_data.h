@@ -27,12 +27,24 @@
 
 namespace avatar {
 
+// What the regressor reads of a crop I.
+enum class EmbeddingKind {
+  kSwap,          // e = E(D_S(E(I))) (METHOD.md §9)
+  kSwapAndInput,  // [E(D_S(E(I))), E(I)]: the first pass's latent too (2 x latent_dim)
+};
+
 // e = E(D_S(E(I))) for each crop (any size; resized to the model's resolution): the real
 // frame is first translated into the segmentation domain, whose latent is what both
-// training sets share. Batches of batch_size.
-absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::DeepfakeModel& model,
-                                                           const std::vector<cv::Mat>& crops,
-                                                           int batch_size = 32);
+// training sets share; kSwapAndInput appends E(I), which the chain computes anyway.
+// Batches of batch_size.
+absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(
+    const deepfake::DeepfakeModel& model, const std::vector<cv::Mat>& crops, int batch_size = 32,
+    EmbeddingKind kind = EmbeddingKind::kSwap);
+
+// The kind a trained regressor reads, from its input width against the deepfake's latent;
+// FAILED_PRECONDITION when it is neither (a regressor of another deepfake).
+absl::StatusOr<EmbeddingKind> EmbeddingKindOf(int regressor_embedding_dim,
+                                              const deepfake::DeepfakeModel& model);
 
 // The aligned crop's in-plane rotation as a camera rotation: crop_cam_from_head =
 // CropRotation(image_from_crop) * cam_from_head (motion_stages' CropCamera uses the same).

@@ -2,8 +2,11 @@
 
 #include <cmath>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "common/deepfake/model.h"
+#include "common/deepfake/trainer.h"
 #include "common/fit/template_rig_test_base.h"
 #include "common/head/landmarks68.h"
 #include "common/head/template_head.h"
@@ -32,6 +35,62 @@ motion::FrameSolve Pose(double pitch, double yaw, double roll, Eigen::Vector3d t
   f.roll_deg = roll;
   f.translation_m = t;
   return f;
+}
+
+// A tiny deepfake trained for one step: the passes run for real, their output means nothing.
+std::unique_ptr<deepfake::DeepfakeModel> TinyDeepfake() {
+  deepfake::TrainOptions t;
+  t.model.resolution = 64;
+  t.model.latent_dim = 16;
+  t.model.encoder_width = 8;
+  t.model.decoder_width = 8;
+  t.model.max_channels = 16;
+  t.model.image_disc_width = 4;
+  t.model.latent_disc_hidden = 16;
+  t.batch_size = 2;
+  t.max_steps = 1;
+  t.checkpoint_every = 0;
+  t.preview_every = 0;
+  deepfake::TrainingData data;
+  for (int i = 0; i < 2; ++i) {
+    data.a.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(40 * i, 120, 200)));
+    data.b.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(200, 40 * i, 120)));
+  }
+  auto trainer = deepfake::Trainer::Create(t, data);
+  EXPECT_TRUE(trainer.ok()) << trainer.status();
+  if (!trainer.ok() || !(*trainer)->Run(nullptr).ok()) return nullptr;
+  auto bytes = (*trainer)->ExportModel();
+  if (!bytes.ok()) return nullptr;
+  auto model = deepfake::DeepfakeModel::FromBytes(*bytes, 1);
+  return model.ok() ? *std::move(model) : nullptr;
+}
+
+TEST(SegmentationEmbeddingsTest, SwapAndInputAppendsTheFirstPassLatent) {
+  std::unique_ptr<deepfake::DeepfakeModel> model = TinyDeepfake();
+  ASSERT_NE(model, nullptr);
+  std::vector<cv::Mat> crops;
+  for (int i = 0; i < 3; ++i) crops.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(30 * i, 90, 160)));
+  auto swap = SegmentationEmbeddings(*model, crops, 2);
+  auto both = SegmentationEmbeddings(*model, crops, 2, EmbeddingKind::kSwapAndInput);
+  auto first = model->Encode(crops, 2);
+  ASSERT_TRUE(swap.ok() && both.ok() && first.ok());
+  ASSERT_EQ(swap->cols(), 16);
+  ASSERT_EQ(both->cols(), 32);
+  ASSERT_EQ(both->rows(), 3);
+  EXPECT_LT((both->leftCols(16) - *swap).cwiseAbs().maxCoeff(), 1e-5);
+  EXPECT_LT((both->rightCols(16) - regress::Embeddings(*first)).cwiseAbs().maxCoeff(), 1e-5);
+  // The two passes differ (the swap is not the identity).
+  EXPECT_GT((both->leftCols(16) - both->rightCols(16)).cwiseAbs().maxCoeff(), 1e-4);
+  auto none = SegmentationEmbeddings(*model, {}, 2, EmbeddingKind::kSwapAndInput);
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(none->cols(), 32);
+
+  // A trained regressor's width names the kind it reads.
+  EXPECT_EQ(*EmbeddingKindOf(16, *model), EmbeddingKind::kSwap);
+  EXPECT_EQ(*EmbeddingKindOf(32, *model), EmbeddingKind::kSwapAndInput);
+  const absl::Status bad = EmbeddingKindOf(512, *model).status();
+  EXPECT_EQ(bad.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(bad.message(), ::testing::HasSubstr("512-wide"));
 }
 
 class CalibratedLandmarksTest : public fit::testing::TemplateRigTest {};

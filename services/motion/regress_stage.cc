@@ -3,6 +3,9 @@
 // frame kept out, for the held-out landmark evaluation of the solve stage), then the three
 // training stages of the regressor. Output: regress/regressor.pt + report.json.
 #include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -10,6 +13,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/deepfake/model.h"
+#include "common/fit/expression_fit.h"
 #include "common/motion/segset_dataset.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
@@ -24,15 +28,17 @@ namespace {
 // Embeds images in chunks so the job shows progress over [from, to].
 absl::StatusOr<regress::Embeddings> EmbedWithProgress(const deepfake::DeepfakeModel& model,
                                                       const std::vector<cv::Mat>& crops,
-                                                      const StageContext& ctx, double from,
-                                                      double to, const std::string& what) {
+                                                      EmbeddingKind kind, const StageContext& ctx,
+                                                      double from, double to,
+                                                      const std::string& what) {
   constexpr int kChunk = 128;
-  regress::Embeddings all(static_cast<int>(crops.size()), model.options().latent_dim);
+  const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwapAndInput ? 2 : 1);
+  regress::Embeddings all(static_cast<int>(crops.size()), dim);
   for (size_t i = 0; i < crops.size(); i += kChunk) {
     RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
     const size_t end = std::min(crops.size(), i + kChunk);
     std::vector<cv::Mat> chunk(crops.begin() + i, crops.begin() + end);
-    ASSIGN_OR_RETURN(regress::Embeddings e, SegmentationEmbeddings(model, chunk));
+    ASSIGN_OR_RETURN(regress::Embeddings e, SegmentationEmbeddings(model, chunk, 32, kind));
     all.middleRows(static_cast<int>(i), e.rows()) = e;
     ctx.Report(from + (to - from) * end / crops.size(),
                absl::StrFormat("embedding %s: %d of %d", what, static_cast<int>(end),
@@ -40,6 +46,63 @@ absl::StatusOr<regress::Embeddings> EmbedWithProgress(const deepfake::DeepfakeMo
   }
   return all;
 }
+
+// The landmark solver's answers as the regressor's pseudo-labels (RealExample::labelled):
+// pose in the aligned crop's camera (CropPose, as the synthetic labels) and the 52 weights.
+// Frames are fitted in order, each warm-started from the previous frame when that one was
+// labelled (as the landmark solver tracks; a gap or a failed fit restarts cold).
+class PseudoLabeller {
+ public:
+  static absl::StatusOr<std::unique_ptr<PseudoLabeller>> Create(MotionHead head,
+                                                                fit::ExpressionFitOptions fit,
+                                                                double max_rms_iod) {
+    RETURN_IF_ERROR(fit.Validate());
+    if (!(max_rms_iod > 0)) {
+      return absl::InvalidArgumentError("real_label_max_rms_iod must be > 0");
+    }
+    auto l = std::unique_ptr<PseudoLabeller>(new PseudoLabeller());
+    l->head_ = std::make_unique<MotionHead>(std::move(head));
+    ASSIGN_OR_RETURN(fit::ExpressionFitter fitter,
+                     fit::ExpressionFitter::Create(l->head_->mesh, l->head_->rig));
+    l->fitter_ = std::make_unique<fit::ExpressionFitter>(std::move(fitter));
+    l->fit_ = std::move(fit);
+    l->max_rms_iod_ = max_rms_iod;
+    return l;
+  }
+
+  // Labels *ex when the fit succeeds and explains the landmarks; leaves it unlabelled else.
+  void Label(const AnalysedFrame& f, regress::RealExample* ex) {
+    if (f.frame != last_frame_ + 1 || f.video != last_video_) {
+      last_pose_.reset();
+      last_weights_.reset();
+    }
+    last_frame_ = f.frame;
+    last_video_ = f.video;
+    auto fitted = fitter_->Fit(f.landmarks, f.width, f.height, fit_, last_pose_, last_weights_);
+    if (!fitted.ok() || !(fitted->pose.rms_iod <= max_rms_iod_)) {
+      last_pose_.reset();
+      last_weights_.reset();
+      return;
+    }
+    last_pose_ = fitted->pose.camera.cam_from_world;
+    last_weights_ = fitted->weights;
+    ex->labelled = true;
+    CropPose(fitted->pose.camera.cam_from_world.linear(), f.image_from_crop, &ex->pitch_deg,
+             &ex->yaw_deg, &ex->roll_deg);
+    ex->weights = fitted->weights.cwiseMax(0.f).cwiseMin(1.f);
+  }
+
+ private:
+  PseudoLabeller() = default;
+  std::unique_ptr<MotionHead> head_;  // the fitter keeps references into it
+  std::unique_ptr<fit::ExpressionFitter> fitter_;
+  fit::ExpressionFitOptions fit_;
+  double max_rms_iod_ = 0;
+  int last_frame_ = -2;
+  std::string last_video_;
+  std::optional<Eigen::Isometry3d> last_pose_;
+  std::optional<Eigen::VectorXf> last_weights_;
+};
 
 }  // namespace
 
@@ -102,27 +165,48 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   }
   ctx.Report(0.05, absl::StrCat(synth.size(), " synthetic samples aligned"));
 
-  // Real: the usable frames' aligned crops with the detector's landmarks (no pose labels).
+  // Real: the usable frames' aligned crops with the detector's landmarks, and, when stage 3
+  // weighs them (real_label_weight > 0), the landmark solver's pose and weights as
+  // pseudo-labels where its fit explains the landmarks (fit RMS <= real_label_max_rms_iod).
   ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
+  std::unique_ptr<PseudoLabeller> labeller;
+  if (ro.real_label_weight > 0) {
+    ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
+    fit::ExpressionFitOptions fo = options.landmark_fit;
+    fo.calibration = *calibration;
+    ASSIGN_OR_RETURN(labeller, PseudoLabeller::Create(std::move(head), fo,
+                                                      options.real_label_max_rms_iod));
+  }
   std::vector<cv::Mat> real_crops;
   std::vector<regress::RealExample> real;
-  int held_out = 0;
+  int held_out = 0, labelled = 0;
   for (size_t i = 0; i < frames.frames.size(); ++i) {
+    RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
+    const AnalysedFrame& f = frames.frames[i];
+    regress::RealExample ex;
+    // Every frame is solved (the fits warm-start from the previous frame), held out or not.
+    if (labeller != nullptr) labeller->Label(f, &ex);
     if (IsRegressHeldOut(static_cast<int>(i), options.regress_holdout_every)) {
       ++held_out;
       continue;
     }
-    const AnalysedFrame& f = frames.frames[i];
     ASSIGN_OR_RETURN(cv::Mat img, GetImage(ctx.store, f.crop_key));
-    regress::RealExample ex;
     ex.landmarks = CropLandmarks(f.landmarks, f.image_from_crop, img.cols);
-    real.push_back(ex);
+    labelled += ex.labelled ? 1 : 0;
+    real.push_back(std::move(ex));
     real_crops.push_back(img);
   }
+  if (labeller != nullptr) {
+    ctx.Report(0.05, absl::StrCat(labelled, " of ", real.size(),
+                                  " training frames pseudo-labelled by the landmark solver"));
+  }
+  const EmbeddingKind kind = options.regressor_reads_input_latent ? EmbeddingKind::kSwapAndInput
+                                                                   : EmbeddingKind::kSwap;
   ASSIGN_OR_RETURN(regress::Embeddings synth_e,
-                   EmbedWithProgress(*model, synth_crops, ctx, 0.05, 0.20, "synthetic samples"));
+                   EmbedWithProgress(*model, synth_crops, kind, ctx, 0.05, 0.20,
+                                     "synthetic samples"));
   ASSIGN_OR_RETURN(regress::Embeddings real_e,
-                   EmbedWithProgress(*model, real_crops, ctx, 0.20, 0.30, "video frames"));
+                   EmbedWithProgress(*model, real_crops, kind, ctx, 0.20, 0.30, "video frames"));
 
   auto progress = [&](double f, const std::string& m) { ctx.Report(0.30 + 0.68 * f, m); };
   ASSIGN_OR_RETURN(auto regressor,
@@ -144,6 +228,9 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
       ctx.store, report_key,
       {{"synthetic_samples", synth.size()},
        {"real_frames_trained", real.size()},
+       {"real_frames_pseudo_labelled", labelled},
+       {"real_label_weight", ro.real_label_weight},
+       {"embedding", options.regressor_reads_input_latent ? "[E(D_S(E(I))), E(I)]" : "E(D_S(E(I)))"},
        {"real_frames_held_out", held_out},
        {"holdout_every", options.regress_holdout_every},
        {"steps", {ro.stage1_steps, ro.stage2_steps, ro.stage3_steps}},
@@ -154,7 +241,8 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
          {"jaw", r.stage3_jaw},
          {"expression", r.stage3_expression},
          {"synthetic_hinge", r.stage3_synthetic_hinge},
-         {"real_hinge", r.stage3_real_hinge}}},
+         {"real_hinge", r.stage3_real_hinge},
+         {"real_label", r.stage3_real_label}}},
        {"synthetic_fit",
         {{"what", "the regressor on its own synthetic training samples (label terms of the "
                   "motion evaluation)"},

@@ -422,6 +422,14 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   auto regress = nlohmann::json::parse(ReadFileOrDie(out.path() + "/g.json"));
   EXPECT_EQ(regress["synthetic_samples"], refine["synthetic_out"]);
   EXPECT_EQ(regress["real_frames_trained"].get<int>() + regress["real_frames_held_out"].get<int>(), 15);
+  // Stage 3 fits the landmark solver's pseudo-labels on the training frames (service default).
+  EXPECT_EQ(regress["real_label_weight"], 50.0);
+  EXPECT_GE(2 * regress["real_frames_pseudo_labelled"].get<int>(),
+            regress["real_frames_trained"].get<int>())
+      << regress.dump();
+  EXPECT_LE(regress["real_frames_pseudo_labelled"].get<int>(),
+            regress["real_frames_trained"].get<int>());
+  EXPECT_GT(regress["stage3"]["real_label"].get<double>(), 0.0);
   // Its fit on its own synthetic samples, in the evaluation's terms (finite, in range).
   const auto& fit = regress["synthetic_fit"];
   EXPECT_GE(fit["pose_mae_deg"].get<double>(), 0.0) << regress.dump();
