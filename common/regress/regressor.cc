@@ -115,7 +115,7 @@ double ToUnit(double deg, double range_deg, bool* clamped) {
 double FromUnit(float u, double range_deg) { return (2.0 * u - 1.0) * range_deg; }
 
 // The examples' pose (normalised to [0, 1]) and jaw / expression controls as tensors;
-// *clamped counts the examples with an angle outside its range.
+// *clamped_count (may be null) counts the examples with an angle outside its range.
 void LabelTensors(const std::vector<SyntheticExample>& examples, const RegressorOptions& options,
                   torch::Tensor* pose, torch::Tensor* jaw, torch::Tensor* expression,
                   int* clamped_count) {
@@ -130,7 +130,7 @@ void LabelTensors(const std::vector<SyntheticExample>& examples, const Regressor
     p[0] = ToUnit(s.pitch_deg, options.pitch_range_deg, &clamped);
     p[1] = ToUnit(s.yaw_deg, options.yaw_range_deg, &clamped);
     p[2] = ToUnit(s.roll_deg, options.roll_range_deg, &clamped);
-    *clamped_count += clamped ? 1 : 0;
+    if (clamped_count != nullptr) *clamped_count += clamped ? 1 : 0;
     for (int k = 0; k < kJawDim; ++k) {
       jaw->data_ptr<float>()[i * kJawDim + k] = s.weights[JawControls()[k]];
     }
@@ -200,9 +200,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
       d.real_labelled.data_ptr<float>()[i] = 1.f;
       ++real_labelled;
     }
-    int real_clamped = 0;
-    LabelTensors(real_labels, options, &d.real_pose, &d.real_jaw, &d.real_expression,
-                 &real_clamped);
+    LabelTensors(real_labels, options, &d.real_pose, &d.real_jaw, &d.real_expression, nullptr);
     d.real_e = real.empty() ? torch::empty({0, dim})
                             : nets.Standardize(EmbeddingTensor(real_embeddings));
     report = RunStages(nets, d, cancel, progress);

@@ -142,14 +142,18 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   nlohmann::json calibration_report;
   ASSIGN_OR_RETURN(std::optional<fit::MarkerCalibration> calibration,
                    GetMarkerCalibration(ctx, "refine.marker_calibration"));
+  // The head, loaded once for whichever of the calibration and the pseudo-labels needs it.
+  std::optional<MotionHead> head;
+  if (!calibration.has_value() || ro.real_label_weight > 0) {
+    ASSIGN_OR_RETURN(head, LoadMotionHead(ctx));
+  }
   if (calibration.has_value()) {
     calibration_report = {{"applied", true}, {"from", "refine"}};
   } else {
-    ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
-    if (!head.texture_image.empty()) {
+    if (!head->texture_image.empty()) {
       ctx.Report(0.0, "calibrating the landmarks on renders of the avatar");
     }
-    ASSIGN_OR_RETURN(calibration, MarkerCalibrationFor(options, ctx, head, &calibration_report));
+    ASSIGN_OR_RETURN(calibration, MarkerCalibrationFor(options, ctx, *head, &calibration_report));
   }
   ASSIGN_OR_RETURN(std::vector<AlignedSynthetic> aligned,
                    AlignSegSet(ctx.store, ds, res, ctx.cancel, &*calibration));
@@ -171,10 +175,9 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
   std::unique_ptr<PseudoLabeller> labeller;
   if (ro.real_label_weight > 0) {
-    ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
     fit::ExpressionFitOptions fo = options.landmark_fit;
     fo.calibration = *calibration;
-    ASSIGN_OR_RETURN(labeller, PseudoLabeller::Create(std::move(head), fo,
+    ASSIGN_OR_RETURN(labeller, PseudoLabeller::Create(*std::move(head), fo,
                                                       options.real_label_max_rms_iod));
   }
   std::vector<cv::Mat> real_crops;
