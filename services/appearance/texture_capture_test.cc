@@ -9,7 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/deepfake/model.h"
-#include "common/deepfake/trainer.h"
+#include "common/deepfake/tiny_model_testing.h"
 #include "common/head/landmarks68.h"
 #include "common/head/template_head.h"
 #include "common/render/renderer.h"
@@ -43,29 +43,7 @@ class TextureCaptureTest : public ::testing::Test {
     truth_ = new render::Texture(texture::testing::ProceduralTexture(512));
     // A tiny deepfake, trained for a step: the face pass runs for real but its output is
     // not meaningful, so the ground-truth check is on the real-pixel estimate.
-    deepfake::TrainOptions t;
-    t.model.resolution = 64;
-    t.model.latent_dim = 16;
-    t.model.encoder_width = 8;
-    t.model.decoder_width = 8;
-    t.model.max_channels = 16;
-    t.model.image_disc_width = 4;
-    t.model.latent_disc_hidden = 16;
-    t.batch_size = 2;
-    t.max_steps = 1;
-    t.checkpoint_every = 0;
-    t.preview_every = 0;
-    deepfake::TrainingData data;
-    for (int i = 0; i < 2; ++i) {
-      data.a.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(40 * i, 120, 200)));
-      data.b.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(200, 40 * i, 120)));
-    }
-    auto trainer = deepfake::Trainer::Create(t, data);
-    ASSERT_TRUE(trainer.ok()) << trainer.status();
-    ASSERT_TRUE((*trainer)->Run(nullptr).ok());
-    auto bytes = (*trainer)->ExportModel();
-    ASSERT_TRUE(bytes.ok());
-    auto model = deepfake::DeepfakeModel::FromBytes(*bytes);
+    auto model = deepfake::testing::TrainTinyModel();
     ASSERT_TRUE(model.ok()) << model.status();
     model_ = model->release();
   }

@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "common/deepfake/model.h"
-#include "common/deepfake/trainer.h"
+#include "common/deepfake/tiny_model_testing.h"
 #include "common/fit/template_rig_test_base.h"
 #include "common/head/landmarks68.h"
 #include "common/head/template_head.h"
@@ -37,37 +37,11 @@ motion::FrameSolve Pose(double pitch, double yaw, double roll, Eigen::Vector3d t
   return f;
 }
 
-// A tiny deepfake trained for one step: the passes run for real, their output means nothing.
-std::unique_ptr<deepfake::DeepfakeModel> TinyDeepfake() {
-  deepfake::TrainOptions t;
-  t.model.resolution = 64;
-  t.model.latent_dim = 16;
-  t.model.encoder_width = 8;
-  t.model.decoder_width = 8;
-  t.model.max_channels = 16;
-  t.model.image_disc_width = 4;
-  t.model.latent_disc_hidden = 16;
-  t.batch_size = 2;
-  t.max_steps = 1;
-  t.checkpoint_every = 0;
-  t.preview_every = 0;
-  deepfake::TrainingData data;
-  for (int i = 0; i < 2; ++i) {
-    data.a.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(40 * i, 120, 200)));
-    data.b.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(200, 40 * i, 120)));
-  }
-  auto trainer = deepfake::Trainer::Create(t, data);
-  EXPECT_TRUE(trainer.ok()) << trainer.status();
-  if (!trainer.ok() || !(*trainer)->Run(nullptr).ok()) return nullptr;
-  auto bytes = (*trainer)->ExportModel();
-  if (!bytes.ok()) return nullptr;
-  auto model = deepfake::DeepfakeModel::FromBytes(*bytes, 1);
-  return model.ok() ? *std::move(model) : nullptr;
-}
-
 TEST(SegmentationEmbeddingsTest, SwapAndInputAppendsTheFirstPassLatent) {
-  std::unique_ptr<deepfake::DeepfakeModel> model = TinyDeepfake();
-  ASSERT_NE(model, nullptr);
+  // A tiny deepfake trained for one step: the passes run for real, their output means nothing.
+  auto tiny = deepfake::testing::TrainTinyModel(1);
+  ASSERT_TRUE(tiny.ok()) << tiny.status();
+  std::unique_ptr<deepfake::DeepfakeModel> model = *std::move(tiny);
   std::vector<cv::Mat> crops;
   for (int i = 0; i < 3; ++i) crops.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(30 * i, 90, 160)));
   auto swap = SegmentationEmbeddings(*model, crops, 2);
