@@ -93,10 +93,13 @@ Networks::Networks(const RegressorOptions& o, int dim)
       landmark(kPoseDim + kJawDim + kExpressionDim, o.landmark_hidden, kLandmarkDim,
                o.leaky_slope),
       embedding_mean(torch::zeros({dim})),
-      embedding_std(torch::ones({dim})) {}
+      embedding_std(torch::ones({dim})),
+      real_embedding_mean(embedding_mean),
+      real_embedding_std(embedding_std) {}
 
-torch::Tensor Networks::Standardize(const torch::Tensor& e) const {
-  return (e - embedding_mean) / embedding_std;
+torch::Tensor Networks::Standardize(const torch::Tensor& e, bool real) const {
+  return real ? (e - real_embedding_mean) / real_embedding_std
+              : (e - embedding_mean) / embedding_std;
 }
 
 std::vector<torch::Tensor> Networks::PoseJawExpressionParameters() const {
@@ -119,6 +122,10 @@ void Networks::Save(torch::serialize::OutputArchive& archive) const {
   archive.write("options/seed", c10::IValue(static_cast<int64_t>(options.seed)));
   archive.write("embedding_mean", embedding_mean, /*is_buffer=*/true);
   archive.write("embedding_std", embedding_std, /*is_buffer=*/true);
+  archive.write("real_embedding_mean", real_embedding_mean, /*is_buffer=*/true);
+  archive.write("real_embedding_std", real_embedding_std, /*is_buffer=*/true);
+  archive.write("options/standardize_real_separately",
+                c10::IValue(options.standardize_real_separately));
   const std::pair<const char*, const torch::nn::Module*> modules[] = {
       {"P", pose.get()}, {"J", jaw.get()}, {"W", expression.get()}, {"L", landmark.get()}};
   for (const auto& [key, module] : modules) {
@@ -153,6 +160,11 @@ absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputAr
   }
   if (!archive.try_read("options/seed", v) || !v.isInt()) return NotARegressor("options/seed");
   o.seed = static_cast<uint64_t>(v.toInt());
+  // Absent in models saved before the option existed (then off).
+  if (archive.try_read("options/standardize_real_separately", v)) {
+    if (!v.isBool()) return NotARegressor("options/standardize_real_separately");
+    o.standardize_real_separately = v.toBool();
+  }
   if (absl::Status s = o.Validate(); !s.ok()) {
     return NotARegressor(absl::StrCat("bad stored options: ", s.message()));
   }
@@ -165,6 +177,21 @@ absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputAr
   }
   nets->embedding_mean = mean.to(torch::kFloat).reshape({dim}).contiguous();
   nets->embedding_std = std.to(torch::kFloat).reshape({dim}).contiguous();
+  // The real set's statistics: absent in older models (the synthetic ones then serve both).
+  torch::Tensor real_mean, real_std;
+  const bool has_real_mean = archive.try_read("real_embedding_mean", real_mean, true);
+  const bool has_real_std = archive.try_read("real_embedding_std", real_std, true);
+  if (has_real_mean != has_real_std ||
+      (has_real_mean && (real_mean.numel() != dim || real_std.numel() != dim))) {
+    return NotARegressor("bad real-set embedding statistics");
+  }
+  if (has_real_mean) {
+    nets->real_embedding_mean = real_mean.to(torch::kFloat).reshape({dim}).contiguous();
+    nets->real_embedding_std = real_std.to(torch::kFloat).reshape({dim}).contiguous();
+  } else {
+    nets->real_embedding_mean = nets->embedding_mean;
+    nets->real_embedding_std = nets->embedding_std;
+  }
   const std::pair<const char*, torch::nn::Module*> modules[] = {{"P", nets->pose.get()},
                                                                 {"J", nets->jaw.get()},
                                                                 {"W", nets->expression.get()},

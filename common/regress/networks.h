@@ -47,7 +47,9 @@ struct Networks {
   Networks(const RegressorOptions& options, int embedding_dim);
 
   // Inputs and outputs are normalised: pose in [0, 1] per angle, weights in [0, 1].
-  torch::Tensor Standardize(const torch::Tensor& e) const;
+  // Synthetic statistics for synthetic rows; the real set's own for real rows (the same
+  // tensors unless RegressorOptions::standardize_real_separately).
+  torch::Tensor Standardize(const torch::Tensor& e, bool real = false) const;
   torch::Tensor Pose(const torch::Tensor& e_std) { return pose->forward(e_std); }
   torch::Tensor Jaw(const torch::Tensor& e_std, const torch::Tensor& p) {
     return jaw->forward(torch::cat({e_std, p}, 1));
@@ -68,7 +70,8 @@ struct Networks {
   RegressorOptions options;
   int embedding_dim;
   Mlp pose, jaw, expression, landmark;
-  torch::Tensor embedding_mean, embedding_std;  // [D] float
+  torch::Tensor embedding_mean, embedding_std;            // [D] float, synthetic set
+  torch::Tensor real_embedding_mean, real_embedding_std;  // [D] float, real set
 };
 
 // Reads what Networks::Save wrote; INVALID_ARGUMENT for anything else. Throws only from torch.

@@ -105,6 +105,14 @@ torch::Tensor LandmarkTensor(const std::vector<const NormalizedLandmarks*>& m) {
   return t;
 }
 
+// Per-column mean and (floored) deviation of e's rows.
+void StandardizationOf(const torch::Tensor& e, torch::Tensor* mean, torch::Tensor* sd) {
+  *mean = e.mean(0);
+  const torch::Tensor s = e.std(0, /*unbiased=*/false);
+  const double floor = std::max(1e-8, kStdFloorFraction * s.mean().item<double>());
+  *sd = s.clamp_min(floor);
+}
+
 // deg in [-range, range] -> [0, 1], clamped (a rare rig sample seen from an odd crop may
 // exceed the range; failing the whole training for it would be worse than clamping).
 double ToUnit(double deg, double range_deg, bool* clamped) {
@@ -172,10 +180,17 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
     }
     Networks& nets = *impl->nets;
     const torch::Tensor se = EmbeddingTensor(synthetic_embeddings);
-    nets.embedding_mean = se.mean(0);
-    const torch::Tensor sd = se.std(0, /*unbiased=*/false);
-    const double floor = std::max(1e-8, kStdFloorFraction * sd.mean().item<double>());
-    nets.embedding_std = sd.clamp_min(floor);
+    StandardizationOf(se, &nets.embedding_mean, &nets.embedding_std);
+    nets.real_embedding_mean = nets.embedding_mean;
+    nets.real_embedding_std = nets.embedding_std;
+    if (options.standardize_real_separately && real.size() >= 2) {
+      torch::Tensor real_sd;
+      StandardizationOf(EmbeddingTensor(real_embeddings), &nets.real_embedding_mean, &real_sd);
+      // Never divide by less than the synthetic deviation: a clip that hardly moves (a still
+      // face) varies by its noise alone, and scaling that up to unit variance made the
+      // predictions jitter (docs/PERFORMANCE.md, session 13).
+      nets.real_embedding_std = torch::maximum(real_sd, nets.embedding_std);
+    }
 
     TrainingTensors d;
     d.synthetic_e = nets.Standardize(se);
@@ -202,7 +217,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
     }
     LabelTensors(real_labels, options, &d.real_pose, &d.real_jaw, &d.real_expression, nullptr);
     d.real_e = real.empty() ? torch::empty({0, dim})
-                            : nets.Standardize(EmbeddingTensor(real_embeddings));
+                            : nets.Standardize(EmbeddingTensor(real_embeddings), /*real=*/true);
     report = RunStages(nets, d, cancel, progress);
     for (auto& p : nets.landmark->parameters()) p.requires_grad_(false);
     for (auto& p : nets.PoseJawExpressionParameters()) p.requires_grad_(false);
@@ -259,7 +274,8 @@ int Regressor::embedding_dim() const { return impl_->nets->embedding_dim; }
 const RegressorOptions& Regressor::options() const { return impl_->nets->options; }
 const TrainingReport& Regressor::report() const { return impl_->report; }
 
-absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& embeddings) const {
+absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& embeddings,
+                                                           Domain domain) const {
   Networks& nets = *impl_->nets;
   if (embeddings.cols() != nets.embedding_dim) {
     return absl::InvalidArgumentError(absl::StrCat("embeddings have ", embeddings.cols(),
@@ -279,8 +295,10 @@ absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& emb
     const int64_t rows = embeddings.rows(), dim = embeddings.cols();
     for (int64_t b = 0; b < rows; b += kPredictChunk) {
       const int64_t n = std::min(kPredictChunk, rows - b);
-      const torch::Tensor e = nets.Standardize(torch::from_blob(
-          const_cast<float*>(embeddings.data() + b * dim), {n, dim}, torch::kFloat));
+      const torch::Tensor e = nets.Standardize(
+          torch::from_blob(const_cast<float*>(embeddings.data() + b * dim), {n, dim},
+                           torch::kFloat),
+          domain == Domain::kReal);
       const torch::Tensor p = nets.Pose(e);
       const torch::Tensor j = nets.Jaw(e, p);
       const torch::Tensor w = nets.Expression(e, p, j);

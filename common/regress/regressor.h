@@ -58,6 +58,13 @@ struct RegressorOptions {
   // answer for the frame), relative to the synthetic terms. 0: off (METHOD.md §9 has only
   // the landmark hinge on real frames).
   double real_label_weight = 0.0;
+  // Standardise the real embeddings by the real training set's own per-dimension mean, and
+  // by the larger of its deviation and the synthetic set's, instead of the synthetic set's
+  // statistics (moment alignment of the two domains, like AdaBN, that never magnifies a
+  // clip's small spread); Predict(..., Domain::kReal) then uses the same statistics. Needs
+  // >= 2 real examples (else the synthetic statistics serve both). Off: METHOD.md §9 has
+  // one embedding space.
+  bool standardize_real_separately = false;
   uint64_t seed = 1;
   int num_threads = 0;  // torch intra-op threads; 0 = all cores
   absl::Status Validate() const;
@@ -126,8 +133,11 @@ class Regressor {
   const RegressorOptions& options() const;
   const TrainingReport& report() const;  // zeros for a loaded model
 
+  // Which set's statistics standardise the rows (RegressorOptions::standardize_real_separately).
+  enum class Domain { kReal, kSynthetic };
   // One prediction per row; INVALID_ARGUMENT on a wrong column count. Thread-safe.
-  absl::StatusOr<std::vector<Prediction>> Predict(const Embeddings& embeddings) const;
+  absl::StatusOr<std::vector<Prediction>> Predict(const Embeddings& embeddings,
+                                                  Domain domain = Domain::kReal) const;
 
  private:
   struct Impl;

@@ -367,6 +367,111 @@ TEST(RegressorStage3Test, PseudoLabelsOnRealFramesBridgeADomainGap) {
   EXPECT_LT(m1.pose_mae_deg, 1.05 * m0.pose_mae_deg);
 }
 
+// Real embeddings that are an affine map of the synthetic ones per dimension (scaled and
+// offset: the moments of another domain). Standardised by the real frames' own statistics
+// they read like synthetic ones again; by the synthetic statistics they do not. The real
+// statistics survive ToBytes / FromBytes.
+TEST(RegressorStandardizationTest, RealStatisticsUndoAPerDimensionAffineShift) {
+  toy::ToyProblem problem;
+  Embeddings syn_e, real_e, test_e;
+  std::vector<SyntheticExample> syn, real_truth, test;
+  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
+  problem.Draw(400, toy::Sampling(), &real_e, &real_truth);
+  problem.Draw(300, toy::Sampling(), &test_e, &test);
+  std::mt19937 rng(5);
+  std::normal_distribution<float> g(0, 1);
+  const int dim = static_cast<int>(syn_e.cols());
+  Eigen::RowVectorXf scale(dim), offset(dim);
+  for (int c = 0; c < dim; ++c) {
+    scale[c] = 2.f + std::abs(g(rng));
+    offset[c] = 2.f * g(rng);
+  }
+  const auto shift = [&](const Embeddings& e) {
+    Embeddings out = e.array().rowwise() * scale.array();
+    out.rowwise() += offset;
+    return out;
+  };
+  RegressorOptions o = SmallOptions();
+  o.standardize_real_separately = true;
+  absl::StatusOr<std::unique_ptr<Regressor>> model =
+      Regressor::Train(syn_e, syn, shift(real_e), AsReal(real_truth), o);
+  ASSERT_TRUE(model.ok()) << model.status();
+  using Domain = Regressor::Domain;
+  const Embeddings shifted_test = shift(test_e);
+  const Metrics plain = Evaluate(*(*model)->Predict(test_e, Domain::kSynthetic), test);
+  const Metrics real_stats = Evaluate(*(*model)->Predict(shifted_test, Domain::kReal), test);
+  const Metrics synthetic_stats =
+      Evaluate(*(*model)->Predict(shifted_test, Domain::kSynthetic), test);
+  std::cout << "unshifted, synthetic statistics: " << plain
+            << "\nshifted, real statistics: " << real_stats
+            << "\nshifted, synthetic statistics: " << synthetic_stats << "\n";
+  EXPECT_LT(real_stats.jaw_mae, 1.2 * plain.jaw_mae);
+  EXPECT_LT(real_stats.weight_rmse, 1.2 * plain.weight_rmse);
+  EXPECT_LT(real_stats.pose_mae_deg, 1.2 * plain.pose_mae_deg + 0.5);
+  EXPECT_GT(synthetic_stats.weight_rmse, 1.5 * real_stats.weight_rmse);
+
+  absl::StatusOr<std::string> bytes = (*model)->ToBytes();
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  absl::StatusOr<std::unique_ptr<Regressor>> loaded = Regressor::FromBytes(*bytes, 1);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_TRUE((*loaded)->options().standardize_real_separately);
+  const Embeddings e = shifted_test.topRows(20);
+  for (Domain d : {Domain::kReal, Domain::kSynthetic}) {
+    absl::StatusOr<std::vector<Prediction>> a = (*model)->Predict(e, d);
+    absl::StatusOr<std::vector<Prediction>> b = (*loaded)->Predict(e, d);
+    ASSERT_TRUE(a.ok() && b.ok());
+    for (size_t i = 0; i < a->size(); ++i) EXPECT_EQ((*a)[i].weights, (*b)[i].weights);
+  }
+}
+
+// A still clip: every real frame is one face plus a little noise. Its own deviation is
+// that noise; standardising by it would blow the noise up to the synthetic set's spread and
+// the predictions would jitter. The real statistics never divide by less than the synthetic
+// deviation, so the predictions on the still frames spread about as much as without the option.
+TEST(RegressorStandardizationTest, AStillClipsNoiseIsNotMagnified) {
+  toy::ToyProblem problem;
+  Embeddings syn_e, face_e;
+  std::vector<SyntheticExample> syn, face;
+  problem.Draw(600, toy::Sampling(), &syn_e, &syn);
+  problem.Draw(1, toy::Sampling(), &face_e, &face);
+  constexpr int kFrames = 100;
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g(0, 2e-3f);
+  Embeddings still(kFrames, syn_e.cols());
+  for (int i = 0; i < kFrames; ++i) {
+    still.row(i) = face_e.row(0);
+    for (int c = 0; c < still.cols(); ++c) still(i, c) += g(rng);
+  }
+  const std::vector<RealExample> real = AsReal(std::vector<SyntheticExample>(kFrames, face[0]));
+  RegressorOptions o = SmallOptions();
+  o.stage1_steps = 600;
+  o.stage2_steps = 300;
+  o.stage3_steps = 100;
+  // RMS frame-to-frame change of the predicted weights over the still frames.
+  const auto jitter = [&](bool separately) {
+    o.standardize_real_separately = separately;
+    absl::StatusOr<std::unique_ptr<Regressor>> model =
+        Regressor::Train(syn_e, syn, still, real, o);
+    EXPECT_TRUE(model.ok()) << model.status();
+    if (!model.ok()) return 1e9;
+    absl::StatusOr<std::vector<Prediction>> p = (*model)->Predict(still);
+    EXPECT_TRUE(p.ok()) << p.status();
+    double sum = 0;
+    for (int i = 1; i < kFrames; ++i) {
+      sum += ((*p)[i].weights - (*p)[i - 1].weights).squaredNorm() / kNumControls;
+    }
+    return std::sqrt(sum / (kFrames - 1));
+  };
+  const double shared = jitter(false);
+  const double own = jitter(true);
+  std::cout << "still clip, weights' RMS change per frame: synthetic statistics " << shared
+            << ", real statistics " << own << "\n";
+  // Measured: 0.00077 with the synthetic statistics, 0.0021 with the real ones; dividing by
+  // the still frames' own deviation instead gave 0.24.
+  EXPECT_GT(shared, 0);
+  EXPECT_LT(own, 5 * shared);
+}
+
 class RegressorInputTest : public ::testing::Test {
  protected:
   void SetUp() override {

@@ -11,7 +11,7 @@
 //   motion_rerun --data_dir=D --job=job_… [--tag=t] [--solver=S] [--stage3_steps=N]
 //                [--stage1_steps=N] [--stage2_steps=N] [--real_landmark_weight=W]
 //                [--real_label_weight=W [--real_label_max_rms_iod=R]]
-//                [--regressor_reads_input_latent]
+//                [--regressor_reads_input_latent] [--standardize_real_separately]
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
@@ -57,6 +57,10 @@ ABSL_FLAG(double, real_label_weight, -1,
           "(0 = off)");
 ABSL_FLAG(bool, regressor_reads_input_latent, avatar::MotionStageOptions{}.regressor_reads_input_latent,
           "the regressor reads [E(D_S(E(I))), E(I)] instead of E(D_S(E(I)))");
+ABSL_FLAG(bool, standardize_real_separately,
+          avatar::MotionStageOptions{}.regressor.standardize_real_separately,
+          "standardise the real embeddings by the real frames' own statistics "
+          "(RegressorOptions::standardize_real_separately)");
 ABSL_FLAG(double, real_label_max_rms_iod, -1,
           "override the fit RMS / IOD above which a real frame gets no pseudo-label");
 ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised crop units)");
@@ -190,6 +194,7 @@ absl::Status Run() {
     ro.real_label_weight = absl::GetFlag(FLAGS_real_label_weight);
   }
   options.regressor_reads_input_latent = absl::GetFlag(FLAGS_regressor_reads_input_latent);
+  ro.standardize_real_separately = absl::GetFlag(FLAGS_standardize_real_separately);
   if (absl::GetFlag(FLAGS_real_label_max_rms_iod) >= 0) {
     options.real_label_max_rms_iod = absl::GetFlag(FLAGS_real_label_max_rms_iod);
   }

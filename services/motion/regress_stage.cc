@@ -221,7 +221,8 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   RETURN_IF_ERROR(PutMarkerCalibration(ctx, *calibration, &result));
   // Its fit on the synthetic training samples: what it reads where the swap is perfect.
   ctx.Report(0.99, "scoring the synthetic fit");
-  ASSIGN_OR_RETURN(std::vector<regress::Prediction> synth_pred, regressor->Predict(synth_e));
+  ASSIGN_OR_RETURN(std::vector<regress::Prediction> synth_pred,
+                   regressor->Predict(synth_e, regress::Regressor::Domain::kSynthetic));
   ASSIGN_OR_RETURN(regress::LabelErrors fit, regress::CompareToLabels(synth_pred, synth));
   const regress::TrainingReport& r = regressor->report();
   const double seconds =
@@ -234,6 +235,8 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
        {"real_frames_pseudo_labelled", labelled},
        {"real_label_weight", ro.real_label_weight},
        {"embedding", options.regressor_reads_input_latent ? "[E(D_S(E(I))), E(I)]" : "E(D_S(E(I)))"},
+       {"real_standardization",
+        ro.standardize_real_separately && real.size() >= 2 ? "real frames' own" : "synthetic"},
        {"real_frames_held_out", held_out},
        {"holdout_every", options.regress_holdout_every},
        {"steps", {ro.stage1_steps, ro.stage2_steps, ro.stage3_steps}},
