@@ -45,8 +45,9 @@ LandmarkWeights68 MarkerCalibration::LandmarkWeights() const {
 
 std::string MarkerCalibration::ToText() const {
   std::ostringstream out;
-  out.precision(6);
-  out << std::fixed;
+  // 17 significant digits: the table reads back bit for bit, so a stage that reads an
+  // earlier stage's table fits exactly what a run that calibrated in memory fits.
+  out.precision(17);
   for (int k = 0; k < head::kNumLandmarks68; ++k) {
     out << k;
     for (int d = 0; d < 3; ++d) out << " " << constant[k][d];

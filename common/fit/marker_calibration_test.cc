@@ -222,11 +222,14 @@ TEST(MarkerCalibrationText, RoundTripsAndRejectsBadTables) {
   MarkerCalibration c;
   c.constant[57] = Eigen::Vector3d(0.0001, 0.002, -0.0005);
   c.per_jaw_open[57] = Eigen::Vector3d(0, 0.004, 0.001);
+  c.constant[3] = Eigen::Vector3d(1e-3 / 3, -2e-3 / 7, 1.23456789012345e-9);
   EXPECT_FALSE(c.IsZero());
   absl::StatusOr<MarkerCalibration> back = MarkerCalibration::FromText("# comment\n" + c.ToText());
   ASSERT_TRUE(back.ok()) << back.status();
-  EXPECT_TRUE(back->constant[57].isApprox(c.constant[57], 1e-6));
-  EXPECT_TRUE(back->per_jaw_open[57].isApprox(c.per_jaw_open[57], 1e-6));
+  // Bit for bit, not to some decimals.
+  EXPECT_EQ(back->constant[57], c.constant[57]);
+  EXPECT_EQ(back->per_jaw_open[57], c.per_jaw_open[57]);
+  EXPECT_EQ(back->constant[3], c.constant[3]);
   EXPECT_TRUE(MarkerCalibration().IsZero());
   EXPECT_TRUE(back->OffsetsAt(0.5)[57].isApprox(c.constant[57] + 0.5 * c.per_jaw_open[57]));
 
@@ -244,7 +247,7 @@ TEST(MarkerCalibrationText, RoundTripsAndRejectsBadTables) {
   for (int k = 0; k < head::kNumLandmarks68; ++k) c.noise_iod[k] = 0.01 + 0.001 * k;
   back = MarkerCalibration::FromText(c.ToText());
   ASSERT_TRUE(back.ok()) << back.status();
-  EXPECT_NEAR(back->noise_iod[67], 0.077, 1e-6);
+  EXPECT_EQ(back->noise_iod, c.noise_iod);
   EXPECT_GT(back->LandmarkWeights()[0], back->LandmarkWeights()[67]);
   std::string legacy;
   for (int k = 0; k < head::kNumLandmarks68; ++k) legacy += std::to_string(k) + " 0 0 0 0 0 0\n";
