@@ -67,12 +67,17 @@ struct MotionStageOptions {
   // frame is not the synthetic render its embedding is read as, and the hinge alone left
   // a 3.5° pose error on an avatar's synthetic clip; 50x gave the lowest held-out landmark
   // error of 0, 1, 5, 20, 50 and 200x (docs/PERFORMANCE.md, "pseudo-labels").
+  // The real frames' embeddings are standardised by their own mean (and deviation, where it
+  // is larger than the synthetic set's): with the input latent below, the real E(I) of one
+  // clip's deepfake sat where no synthetic render goes, and stage 3 could not fit its labels
+  // (docs/PERFORMANCE.md, session 13).
   regress::RegressorOptions regressor = [] {
     regress::RegressorOptions o;
     o.num_threads = 1;
     o.real_landmark_weight = 50;
     o.landmark_delta = 0.003;
     o.real_label_weight = 50;
+    o.standardize_real_separately = true;
     return o;
   }();
   // The stage-3 real hinge weight instead, when the synthetic landmark labels are calibrated
@@ -83,9 +88,10 @@ struct MotionStageOptions {
   double calibrated_real_landmark_weight = 1.0;
   // The regressor reads [E(D_S(E(I))), E(I)] instead of METHOD.md §9's E(D_S(E(I))) alone
   // (the chain computes E(I) anyway; the solve reads the kind off the trained regressor).
-  // Off: on two avatar clips jawOpen 0.193 -> 0.074 on one and 0.156 -> 0.285 on the other
-  // (docs/PERFORMANCE.md, session 12).
-  bool regressor_reads_input_latent = false;
+  // The swap's embedding hardly carries the jaw (R² 0.25 on synthetic samples, the single
+  // pass 0.69): with the real statistics above, jawOpen 0.156 / 0.193 -> 0.066 / 0.064 on
+  // two avatar clips (docs/PERFORMANCE.md, session 13).
+  bool regressor_reads_input_latent = true;
   // Pseudo-labels for stage 3 (regressor.real_label_weight > 0): the landmark solver's pose
   // and weights on the training frames whose fit RMS is at most this (fraction of the IOD).
   double real_label_max_rms_iod = 0.1;

@@ -1,5 +1,6 @@
 // The regressor solver's per-frame inference chain (issue #7 goal: >= 30 frames/s at 128² on
-// 2 cores): e = E(D_S(E(crop))) with the deepfake, then the regressor's MLPs, on aligned
+// 2 cores): e = E(D_S(E(crop))) with the deepfake (third argument 1: [E(D_S(E(crop))),
+// E(crop)], the service's default since session 13), then the regressor's MLPs, on aligned
 // crops, as the solve stage runs it (SegmentationEmbeddings + Regressor::Predict). Weights
 // do not change the cost, so both models are freshly initialised / briefly trained.
 //
@@ -53,7 +54,10 @@ const deepfake::DeepfakeModel& Model(int res) {
 }
 
 const regress::Regressor& Regressor(int dim) {
-  static auto* r = [dim] {
+  static auto* regressors = new std::map<int, const regress::Regressor*>;
+  const regress::Regressor*& r = (*regressors)[dim];
+  if (r != nullptr) return *r;
+  r = [dim] {
     regress::Embeddings e = regress::Embeddings::Random(64, dim);
     std::vector<regress::SyntheticExample> syn(64);
     for (auto& s : syn) {
@@ -71,15 +75,19 @@ const regress::Regressor& Regressor(int dim) {
   return *r;
 }
 
-// Args: resolution, batch. Frames/s = items_per_second.
+// Args: resolution, batch, embedding (0: the swap's, 1: swap and input). Frames/s =
+// items_per_second.
 void BM_Chain(benchmark::State& state) {
   const int res = static_cast<int>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
+  const EmbeddingKind kind =
+      state.range(2) == 0 ? EmbeddingKind::kSwap : EmbeddingKind::kSwapAndInput;
   const deepfake::DeepfakeModel& model = Model(res);
-  const regress::Regressor& regressor = Regressor(model.options().latent_dim);
+  const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwap ? 1 : 2);
+  const regress::Regressor& regressor = Regressor(dim);
   const std::vector<cv::Mat> crops = RandomCrops(batch, res);
   for (auto _ : state) {
-    auto e = SegmentationEmbeddings(model, crops, batch);
+    auto e = SegmentationEmbeddings(model, crops, batch, kind);
     if (!e.ok()) state.SkipWithError("embedding failed");
     auto p = regressor.Predict(*e);
     if (!p.ok()) state.SkipWithError("predict failed");
@@ -87,8 +95,11 @@ void BM_Chain(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * batch);
 }
-BENCHMARK(BM_Chain)->Args({64, 1})->Args({64, 8})->Args({64, 16})->Args({64, 32})->Args({128, 1})->Args({128, 4})->Args({128, 8})->Args({128, 16})->Args({128, 32})
-    ->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Chain)
+    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}})
+    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace avatar
