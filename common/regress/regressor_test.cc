@@ -104,6 +104,21 @@ RegressorOptions SmallOptions() {
   return o;
 }
 
+// A synthetic training set (1500), a real set (real_count; its truth for labels) and a test
+// set (300) from one toy problem, in that order.
+struct ToySets {
+  Embeddings syn_e, real_e, test_e;
+  std::vector<SyntheticExample> syn, real_truth, test;
+};
+ToySets DrawToySets(int real_count) {
+  toy::ToyProblem problem;
+  ToySets s;
+  problem.Draw(1500, toy::Sampling(), &s.syn_e, &s.syn);
+  problem.Draw(real_count, toy::Sampling(), &s.real_e, &s.real_truth);
+  problem.Draw(300, toy::Sampling(), &s.test_e, &s.test);
+  return s;
+}
+
 // One trained model shared by the tests that only need "a trained regressor".
 class RegressorTest : public ::testing::Test {
  protected:
@@ -311,12 +326,7 @@ TEST(RegressorStage3Test, FineTuningOnRealLandmarksReducesLargeYawError) {
 // solver's size of error), stage 3 learns the shifted domain; the test set is drawn apart
 // (held out) and shifted alike.
 TEST(RegressorStage3Test, PseudoLabelsOnRealFramesBridgeADomainGap) {
-  toy::ToyProblem problem;
-  Embeddings syn_e, real_e, test_e;
-  std::vector<SyntheticExample> syn, real_truth, test;
-  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
-  problem.Draw(600, toy::Sampling(), &real_e, &real_truth);
-  problem.Draw(300, toy::Sampling(), &test_e, &test);
+  auto [syn_e, real_e, test_e, syn, real_truth, test] = DrawToySets(600);
   std::mt19937 rng(11);
   std::normal_distribution<float> g(0, 1);
   const int dim = static_cast<int>(syn_e.cols());
@@ -372,12 +382,7 @@ TEST(RegressorStage3Test, PseudoLabelsOnRealFramesBridgeADomainGap) {
 // they read like synthetic ones again; by the synthetic statistics they do not. The real
 // statistics survive ToBytes / FromBytes.
 TEST(RegressorStandardizationTest, RealStatisticsUndoAPerDimensionAffineShift) {
-  toy::ToyProblem problem;
-  Embeddings syn_e, real_e, test_e;
-  std::vector<SyntheticExample> syn, real_truth, test;
-  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
-  problem.Draw(400, toy::Sampling(), &real_e, &real_truth);
-  problem.Draw(300, toy::Sampling(), &test_e, &test);
+  auto [syn_e, real_e, test_e, syn, real_truth, test] = DrawToySets(400);
   std::mt19937 rng(5);
   std::normal_distribution<float> g(0, 1);
   const int dim = static_cast<int>(syn_e.cols());
