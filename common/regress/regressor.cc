@@ -170,6 +170,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
   impl->num_threads = options.num_threads;
   absl::StatusOr<TrainingReport> report = absl::InternalError("not run");
   int clamped_poses = 0, real_labelled = 0;
+  const bool real_separately = options.standardize_real_separately && real.size() >= 2;
   RETURN_IF_ERROR(TorchCall("regressor training", [&] {
     SetTorchThreads(options.num_threads);
     const int dim = static_cast<int>(synthetic_embeddings.cols());
@@ -183,7 +184,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
     StandardizationOf(se, &nets.embedding_mean, &nets.embedding_std);
     nets.real_embedding_mean = nets.embedding_mean;
     nets.real_embedding_std = nets.embedding_std;
-    if (options.standardize_real_separately && real.size() >= 2) {
+    if (real_separately) {
       torch::Tensor real_sd;
       StandardizationOf(EmbeddingTensor(real_embeddings), &nets.real_embedding_mean, &real_sd);
       // Never divide by less than the synthetic deviation: a clip that hardly moves (a still
@@ -226,6 +227,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
   impl->report = *report;
   impl->report.synthetic_poses_clamped = clamped_poses;
   impl->report.real_labelled = real_labelled;
+  impl->report.real_standardized_separately = real_separately;
   return std::unique_ptr<Regressor>(new Regressor(std::move(impl)));
 }
 

@@ -103,6 +103,9 @@ struct TrainingReport {
   // L_P + L_J + L_W on the labelled real frames (0 without labels or weight).
   double stage3_real_label = 0;
   int real_labelled = 0;  // real examples with a pseudo-label
+  // The real rows were standardised by their own statistics
+  // (RegressorOptions::standardize_real_separately and >= 2 real examples).
+  bool real_standardized_separately = false;
   double seconds = 0;
   // Synthetic samples whose pose was outside +-range on some angle; their pose targets were
   // clamped to the range (the sigmoid outputs cannot represent more).

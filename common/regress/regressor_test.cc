@@ -420,6 +420,7 @@ TEST(RegressorStandardizationTest, RealStatisticsUndoAPerDimensionAffineShift) {
   absl::StatusOr<std::unique_ptr<Regressor>> loaded = Regressor::FromBytes(*bytes, 1);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   EXPECT_TRUE((*loaded)->options().standardize_real_separately);
+  EXPECT_TRUE((*model)->report().real_standardized_separately);
   const Embeddings e = shifted_test.topRows(20);
   for (Domain d : {Domain::kReal, Domain::kSynthetic}) {
     absl::StatusOr<std::vector<Prediction>> a = (*model)->Predict(e, d);

@@ -430,6 +430,9 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   EXPECT_LE(regress["real_frames_pseudo_labelled"].get<int>(),
             regress["real_frames_trained"].get<int>());
   EXPECT_GT(regress["stage3"]["real_label"].get<double>(), 0.0);
+  // Service defaults: the input latent too, the real rows standardised by their own statistics.
+  EXPECT_EQ(regress["embedding"], "[E(D_S(E(I))), E(I)]");
+  EXPECT_EQ(regress["real_standardization"], "real frames' own");
   // Its fit on its own synthetic samples, in the evaluation's terms (finite, in range).
   const auto& fit = regress["synthetic_fit"];
   EXPECT_GE(fit["pose_mae_deg"].get<double>(), 0.0) << regress.dump();
