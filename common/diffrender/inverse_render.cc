@@ -195,6 +195,12 @@ absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
   result.initial_loss = eval.loss;
   result.initial_landmark_loss = eval.landmark_loss;
   result.initial_render = eval.image;
+  // The lowest finest-level loss seen so far (keep_best), starting with the start's.
+  struct Best {
+    Eigen::VectorXd x;
+    double loss, landmark_loss;
+    int iteration;
+  } best{x, eval.loss, eval.landmark_loss, 0};
 
   int total_epochs = 0;
   for (const SolveLevel& l : options_.levels) total_epochs += l.epochs;
@@ -213,6 +219,9 @@ absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
           unpack(&pose, &weights);
           if (auto s = obj.Evaluate(pose, weights, true, &eval); !s.ok()) return s;
           ++result.iterations;
+          if (&obj == &finest && eval.loss < best.loss) {
+            best = {x, eval.loss, eval.landmark_loss, result.iterations};
+          }
           // Adam moments per parameter, but each group's steps are normalised by the
           // group's largest second moment: the most sensitive parameter of a group moves
           // by about lr, the others in proportion to their gradients (per-parameter Adam
@@ -246,6 +255,14 @@ absl::StatusOr<FrameSolve> InverseRenderer::Solve(const render::ImageF& target,
   if (auto s = finest.Evaluate(result.pose, result.weights, false, &eval); !s.ok()) return s;
   result.final_loss = eval.loss;
   result.final_landmark_loss = eval.landmark_loss;
+  result.best_iteration = result.iterations + 1;
+  if (options_.keep_best && best.loss < result.final_loss) {
+    result.pose = best.x.head<kNumPose>();
+    result.weights = best.x.tail(rig::kNumArkitShapes).cast<float>();
+    result.final_loss = best.loss;
+    result.final_landmark_loss = best.landmark_loss;
+    result.best_iteration = best.iteration;
+  }
   return result;
 }
 

@@ -45,6 +45,11 @@ struct InverseRenderOptions {
   double adam_beta1 = 0.8;
   double adam_beta2 = 0.99;
   bool solve_translation = true;   // false: keep the initial translation
+  // Return the iterate with the lowest loss at the finest level (the start, each finest-level
+  // step's point and the last point) instead of the last one. Adam's steps do not shrink to
+  // zero (lr_weight x decay^epochs is still ~0.05 at the end), so the last point is wherever
+  // the last step left it around the minimum; the best one never scores worse than the start.
+  bool keep_best = true;
   SoftRasterOptions raster;        // sigma_px is overridden per level
   absl::Status Validate() const;
 };
@@ -58,6 +63,9 @@ struct FrameSolve {
   double final_landmark_loss = 0;
   render::ImageF initial_render;  // F_seg at the start, finest level (the target's size)
   int iterations = 0;          // gradient evaluations over all levels
+  // Which finest-level point `keep_best` returned: 0 the start, k the point of the k-th
+  // gradient evaluation (1-based, over all levels), iterations + 1 the last point.
+  int best_iteration = 0;
 };
 
 // The jaw-driving controls solved in the second block of each epoch.

@@ -148,6 +148,41 @@ TEST_F(InverseRenderTest, LandmarkAnchorHoldsAgainstAWrongTarget) {
   EXPECT_EQ(again->final_landmark_loss, 0);
 }
 
+// Started at the minimum of the finest level (the truth of its own soft render), the coarse
+// levels (other blurs, other minima) still move the solve; keep_best returns the start, and
+// the last iterate is no better.
+TEST_F(InverseRenderTest, KeepBestNeverEndsAboveTheStart) {
+  SoftRasterOptions ro;
+  ro.sigma_px = InverseRenderOptions().levels.back().sigma_px;
+  auto obj = SegObjective::Create(scene_->rig, scene_->mesh, camera_, ro);
+  ASSERT_TRUE(obj.ok());
+  ASSERT_TRUE((*obj)->SetTarget(render::ImageF(128, 128, 3)).ok());
+  SegEvaluation ev;
+  ASSERT_TRUE((*obj)->Evaluate(truth_pose_, truth_w_, false, &ev).ok());
+  InverseRenderOptions last_options;
+  last_options.keep_best = false;
+  auto best_solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_);
+  auto last_solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_, last_options);
+  ASSERT_TRUE(best_solver.ok() && last_solver.ok());
+  auto best = (*best_solver)->Solve(ev.image, nullptr, truth_pose_, truth_w_);
+  auto last = (*last_solver)->Solve(ev.image, nullptr, truth_pose_, truth_w_);
+  ASSERT_TRUE(best.ok()) << best.status();
+  ASSERT_TRUE(last.ok()) << last.status();
+  std::printf("started at the minimum: loss %.3e; last iterate %.3e (iteration %d), best %.3e "
+              "(iteration %d)\n",
+              best->initial_loss, last->final_loss, last->best_iteration, best->final_loss,
+              best->best_iteration);
+  EXPECT_EQ(last->best_iteration, last->iterations + 1);
+  EXPECT_GT(last->final_loss, best->initial_loss);  // the coarse levels moved it
+  EXPECT_LE(best->final_loss, best->initial_loss);
+  EXPECT_LE(best->final_loss, last->final_loss);
+  // The returned point scores what the solve reports.
+  SegEvaluation at_best;
+  ASSERT_TRUE((*obj)->SetTarget(ev.image).ok());
+  ASSERT_TRUE((*obj)->Evaluate(best->pose, best->weights, false, &at_best).ok());
+  EXPECT_NEAR(at_best.loss, best->final_loss, 1e-6 * std::max(best->final_loss, 1e-9));
+}
+
 TEST_F(InverseRenderTest, CancelAndBadInput) {
   auto solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_);
   ASSERT_TRUE(solver.ok());

@@ -152,6 +152,9 @@ absl::Status LandmarkAnchor::Validate(int num_vertices) const {
   if (!(scale_px > 0) || !std::isfinite(scale_px)) {
     return absl::InvalidArgumentError("LandmarkAnchor.scale_px must be finite and > 0");
   }
+  if (!(prior >= 0) || !std::isfinite(prior)) {
+    return absl::InvalidArgumentError("LandmarkAnchor.prior must be finite and >= 0");
+  }
   const size_t k = markers.size();
   if (target_px.size() != k || (!offset_constant.empty() && offset_constant.size() != k) ||
       (!offset_per_jaw_open.empty() && offset_per_jaw_open.size() != k) ||
@@ -272,6 +275,13 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
           2 * ck * camera_.fy * iz * r.y(),
           -2 * ck * iz * iz * (camera_.fx * p.x() * r.x() + camera_.fy * p.y() * r.y());
     }
+    const double cp = anchor_.weight * anchor_.prior / num_markers;
+    if (cp > 0) {
+      for (int i = 0; i < rig::kNumArkitShapes; ++i) {
+        const double w = std::clamp(static_cast<double>(weights[i]), 0.0, 1.0);
+        lm_loss += cp * w * w;
+      }
+    }
     out->landmark_loss = lm_loss;
     out->loss += lm_loss;
   }
@@ -311,6 +321,13 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
   }
   if (auto s = WeightGradient(weights, g_shape, &out->grad_weights); !s.ok()) return s;
   out->grad_weights[rig::kJawOpen] += g_jaw_open;
+  if (num_markers > 0 && anchor_.prior > 0) {
+    const double cp = anchor_.weight * anchor_.prior / num_markers;
+    for (int i = 0; i < rig::kNumArkitShapes; ++i) {
+      const double w = std::clamp(static_cast<double>(weights[i]), 0.0, 1.0);
+      out->grad_weights[i] += 2 * cp * w;
+    }
+  }
   return absl::OkStatus();
 }
 

@@ -218,6 +218,20 @@ TEST_F(SegObjectiveTest, LandmarkAnchorGradientsMatchFiniteDifferences) {
   EXPECT_GT(share, 0);
   EXPECT_NEAR(e_doubled.landmark_loss, e_none.landmark_loss + 3 * share,
               1e-9 * e_none.landmark_loss);
+  // The prior adds weight / K * prior * |w|^2 to the landmark term and its gradient.
+  LandmarkAnchor with_prior = anchor;
+  with_prior.prior = 0.01;
+  SegEvaluation e_prior;
+  ASSERT_TRUE(obj_->SetLandmarkAnchor(with_prior).ok());
+  ASSERT_TRUE(obj_->Evaluate(pose, w, true, &e_prior).ok());
+  const double cp = anchor.weight * with_prior.prior / static_cast<double>(anchor.markers.size());
+  EXPECT_NEAR(e_prior.landmark_loss - anchored.landmark_loss,
+              cp * w.cast<double>().squaredNorm(), 1e-12);
+  for (int k : {rig::kJawOpen, rig::kMouthSmileLeft, rig::kEyeBlinkLeft}) {
+    EXPECT_NEAR(e_prior.grad_weights[k] - anchored.grad_weights[k], 2 * cp * w[k], 1e-9)
+        << rig::ArkitShapeNames()[k];
+  }
+  EXPECT_LE((e_prior.grad_pose - anchored.grad_pose).cwiseAbs().maxCoeff(), 1e-12);
   // Weight 0 removes the term.
   anchor.weight = 0;
   ASSERT_TRUE(obj_->SetLandmarkAnchor(anchor).ok());
@@ -253,6 +267,9 @@ TEST_F(SegObjectiveTest, LandmarkAnchorBadInput) {
   a.weight = -1;
   EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("weight"));
   a.weight = 1;
+  a.prior = -0.1;
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("prior"));
+  a.prior = 0;
   a.marker_weight = {1.0, 2.0};
   EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("marker weights (got 2)"));
   a.marker_weight = {1.0, -0.5, 2.0};
