@@ -24,6 +24,9 @@ absl::Status ExpressionFitOptions::Validate() const {
   if (!(prior >= 0) || !std::isfinite(prior)) {
     return absl::InvalidArgumentError("ExpressionFitOptions.prior must be finite and >= 0");
   }
+  if (!std::isfinite(jaw_open_prior)) {
+    return absl::InvalidArgumentError("ExpressionFitOptions.jaw_open_prior must be finite");
+  }
   if (!(l1_prior >= 0) || !std::isfinite(l1_prior)) {
     return absl::InvalidArgumentError("ExpressionFitOptions.l1_prior must be finite and >= 0");
   }
@@ -35,6 +38,12 @@ absl::Status ExpressionFitOptions::Validate() const {
     return absl::InvalidArgumentError("ExpressionFitOptions.jacobian_step must be in (0, 0.1)");
   }
   return absl::OkStatus();
+}
+
+Eigen::VectorXd ExpressionFitOptions::PriorPerShape() const {
+  Eigen::VectorXd p = Eigen::VectorXd::Constant(rig::kNumArkitShapes, prior);
+  if (jaw_open_prior >= 0) p[rig::kJawOpen] = jaw_open_prior;
+  return p;
 }
 
 absl::StatusOr<ExpressionFitter> ExpressionFitter::Create(const head::HeadMesh& mesh,
@@ -134,9 +143,10 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
     }
     return r;
   };
+  const Eigen::VectorXd prior = options.PriorPerShape();
   const auto cost = [&](const Eigen::VectorXd& r, const Eigen::VectorXf& wt) {
-    double c = 0.5 * options.prior * wt.cast<double>().squaredNorm() +
-               options.l1_prior * wt.cast<double>().sum();
+    const Eigen::VectorXd wd = wt.cast<double>();
+    double c = 0.5 * wd.cwiseAbs2().dot(prior) + options.l1_prior * wd.sum();
     for (int i = 0; i < nl; ++i) c += Huber(r.segment<2>(2 * i).norm(), delta);
     return c;
   };
@@ -183,10 +193,11 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
       }
       const Eigen::MatrixXd jw = sw.asDiagonal() * j;
       Eigen::MatrixXd a = jw.transpose() * jw;
-      a.diagonal().head(nw).array() += options.prior;
+      a.diagonal().head(nw) += prior;
       a.diagonal().array() += 1e-9;
       Eigen::VectorXd g = jw.transpose() * sw.cwiseProduct(r0);
-      g.head(nw) -= options.prior * w.cast<double>() + Eigen::VectorXd::Constant(nw, options.l1_prior);
+      g.head(nw) -= prior.cwiseProduct(w.cast<double>()) +
+                    Eigen::VectorXd::Constant(nw, options.l1_prior);
       // Projected Newton (Bertsekas): weights at a bound whose descent direction leaves
       // [0, 1] are held fixed, so the coupled others (and the pose) are solved without them.
       for (int k = 0; k < nw; ++k) {

@@ -30,6 +30,9 @@ struct ExpressionFitOptions {
   // L2 prior weight on w, against the data term (sum of squared residuals / inter-ocular):
   // unobservable shapes (cheekPuff, tongueOut, eye gaze) stay near 0.
   double prior = 1e-2;
+  // The L2 prior on jawOpen alone, same units; < 0: `prior`. jawOpen moves the chin, the
+  // jaw line and both lips, so it is observed far better than the shapes the prior is for.
+  double jaw_open_prior = -1;
   // L1 prior weight on w (w >= 0, so it is l1_prior * sum(w)), same units: favours few active
   // shapes over many small ones that explain the detector's noise. 0 = off (the default: on
   // renders of an avatar, 3e-3 with the L2 prior at 3e-3 lowered jawOpen MAE by 0.003-0.007
@@ -51,6 +54,8 @@ struct ExpressionFitOptions {
   // too (it overrides rigid.landmark_weight).
   bool weight_by_detector_noise = true;
   absl::Status Validate() const;
+  // The L2 prior weight of each weight (kNumArkitShapes, ArkitShape order).
+  Eigen::VectorXd PriorPerShape() const;
 };
 
 struct ExpressionFit {

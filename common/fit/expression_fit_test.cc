@@ -165,6 +165,38 @@ TEST_F(ExpressionFitTest, L1PriorKeepsTheSolveSparse) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// jaw_open_prior replaces the L2 prior on jawOpen alone.
+TEST_F(ExpressionFitTest, JawOpenPriorActsOnJawOpenAlone) {
+  ExpressionFitOptions options;
+  options.prior = 0.02;
+  EXPECT_EQ(options.PriorPerShape(), Eigen::VectorXd::Constant(rig::kNumArkitShapes, 0.02));
+  options.jaw_open_prior = 0;
+  const Eigen::VectorXd p = options.PriorPerShape();
+  EXPECT_EQ(p(rig::kJawOpen), 0.0);
+  EXPECT_EQ(p(rig::kMouthClose), 0.02);
+  EXPECT_DOUBLE_EQ(p.sum(), 0.02 * (rig::kNumArkitShapes - 1));
+
+  absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
+  ASSERT_TRUE(fitter.ok()) << fitter.status();
+  Eigen::VectorXf truth = Eigen::VectorXf::Zero(rig::kNumArkitShapes);
+  truth(rig::kJawOpen) = 0.8f;
+  const render::Camera camera = render::Camera::FromFov(
+      640, 480, 40.0, CamFromHead(5.0, -12.0, 0.0, 0.6, Eigen::Vector2d::Zero()));
+  const Landmarks68 lm = Observe(truth, camera, 3);
+  absl::StatusOr<ExpressionFit> free_jaw = fitter->Fit(lm, 640, 480, options);
+  options.jaw_open_prior = 5.0;  // far above the data's pull: the jaw is held shut
+  absl::StatusOr<ExpressionFit> held_jaw = fitter->Fit(lm, 640, 480, options);
+  ASSERT_TRUE(free_jaw.ok() && held_jaw.ok());
+  std::printf("jawOpen 0.8 read with jaw_open_prior 0: %.3f, 5: %.3f\n",
+              free_jaw->weights(rig::kJawOpen), held_jaw->weights(rig::kJawOpen));
+  EXPECT_NEAR(free_jaw->weights(rig::kJawOpen), 0.8, kMaxJawOpenError);
+  EXPECT_LT(held_jaw->weights(rig::kJawOpen), 0.5);
+
+  options.jaw_open_prior = std::nan("");
+  EXPECT_EQ(fitter->Fit(lm, 640, 480, options).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(ExpressionFitTest, BadInputSaysWhat) {
   absl::StatusOr<ExpressionFitter> fitter = ExpressionFitter::Create(mesh(), rig());
   ASSERT_TRUE(fitter.ok()) << fitter.status();
