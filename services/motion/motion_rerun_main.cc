@@ -89,6 +89,15 @@ ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
           "keeps the default)");
+ABSL_FLAG(int, ir_landmark_prior, -1,
+          "with --solver=inverse-rendering: 1 gives the landmark term the landmark fit's prior "
+          "(MotionStageOptions.inverse_rendering_landmark_prior), 0 none; < 0 keeps the default");
+ABSL_FLAG(int, ir_keep_best, -1,
+          "with --solver=inverse-rendering: 1 returns the lowest-loss finest-level iterate "
+          "(InverseRenderOptions.keep_best), 0 the last; < 0 keeps the default");
+ABSL_FLAG(double, ir_lr_decay, -1,
+          "with --solver=inverse-rendering: InverseRenderOptions.lr_decay_per_epoch; < 0 keeps "
+          "the default");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
@@ -201,6 +210,15 @@ absl::Status Run() {
   RETURN_IF_ERROR(ApplyFitFlags(&options.landmark_fit));
   if (absl::GetFlag(FLAGS_ir_landmark_weight) >= 0) {
     options.inverse_rendering_landmark_weight = absl::GetFlag(FLAGS_ir_landmark_weight);
+  }
+  if (absl::GetFlag(FLAGS_ir_landmark_prior) >= 0) {
+    options.inverse_rendering_landmark_prior = absl::GetFlag(FLAGS_ir_landmark_prior) > 0;
+  }
+  if (absl::GetFlag(FLAGS_ir_keep_best) >= 0) {
+    options.inverse_rendering.keep_best = absl::GetFlag(FLAGS_ir_keep_best) > 0;
+  }
+  if (absl::GetFlag(FLAGS_ir_lr_decay) >= 0) {
+    options.inverse_rendering.lr_decay_per_epoch = absl::GetFlag(FLAGS_ir_lr_decay);
   }
 
   // The stage inputs as the coordinator passes them, from the storage layout.

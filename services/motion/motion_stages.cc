@@ -92,10 +92,11 @@ diffrender::LandmarkAnchor CropLandmarkAnchor(const fit::ExpressionFitOptions& f
                                               const fit::ExpressionFit& fitted,
                                               const fit::Landmarks68& landmarks,
                                               const face::Similarity2d& image_from_crop,
-                                              double weight) {
+                                              double weight, bool with_prior) {
   const fit::Landmarks68 in_crop = face::LandmarksInCrop(landmarks, image_from_crop);
   diffrender::LandmarkAnchor anchor;
   anchor.weight = weight;
+  anchor.prior = with_prior ? fit_options.prior : 0.0;
   anchor.scale_px = std::max(1e-6, fit::InterOcularPx(in_crop));
   const bool calibrated = !fit_options.calibration.IsZero();
   const fit::LandmarkWeights68 noise_weight = fit_options.weight_by_detector_noise
@@ -134,7 +135,8 @@ absl::StatusOr<InverseRenderingFrame> RefineByInverseRendering(
                                                                     options.inverse_rendering));
   if (const double w = InverseRenderingLandmarkWeight(options, *ctx.request); w > 0) {
     RETURN_IF_ERROR(solver->SetLandmarkAnchor(
-        CropLandmarkAnchor(fit_options, fitted, landmarks, crop.image_from_crop, w)));
+        CropLandmarkAnchor(fit_options, fitted, landmarks, crop.image_from_crop, w,
+                           options.inverse_rendering_landmark_prior)));
   }
   const Eigen::VectorXf w0 = Eigen::Map<const Eigen::VectorXf>(start.weights.data(), start.weights.size());
   InverseRenderingFrame out;
@@ -541,6 +543,9 @@ absl::StatusOr<StageResult> RunSolveStage(const MotionStageOptions& options, con
                      {"mean_landmark_loss_after", seg_model ? ir_landmark_loss_after / found : 0.0},
                      {"inverse_rendering_landmark_weight",
                       seg_model ? InverseRenderingLandmarkWeight(options, *ctx.request) : 0.0},
+                     {"inverse_rendering_landmark_prior",
+                      seg_model && options.inverse_rendering_landmark_prior ? fit_options.prior
+                                                                            : 0.0},
                      {"frames_refined_by_inverse_rendering", ir_improved},
                      {"segmentation_swap", swap_report},
                      {"marker_calibration", calibration_report}},

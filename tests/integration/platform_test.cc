@@ -363,6 +363,8 @@ TEST(PlatformTest, TrackMotionWithInverseRendering) {
   EXPECT_LE(report["mean_seg_loss_after"].get<double>() + report["mean_landmark_loss_after"].get<double>(),
             report["mean_seg_loss_before"].get<double>() + report["mean_landmark_loss_before"].get<double>());
   EXPECT_GT(report["inverse_rendering_landmark_weight"].get<double>(), 0);
+  // ... with the landmark fit's prior on the weights (the service default).
+  EXPECT_GT(report["inverse_rendering_landmark_prior"].get<double>(), 0);
   EXPECT_GT(report["mean_landmark_loss_before"].get<double>(), 0);
   // How far the swap follows its input, over the solved frames.
   EXPECT_EQ(report["segmentation_swap"]["frames"], 6);
