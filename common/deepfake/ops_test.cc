@@ -168,6 +168,7 @@ TEST(FlopsTest, HandCountedTinyModel) {
   // Decoder: fc 8->32x4x4, convs 32->64 @4^2, 16->32 @8^2, 8->16 @16^2 (3x3), out 4->3 @32^2.
   const int64_t dec =
       2 * (8 * 512 + 32 * 64 * 9 * 16 + 16 * 32 * 9 * 64 + 8 * 16 * 9 * 256 + 4 * 3 * 1024);
+  EXPECT_EQ(EncodeFlops(m), enc);
   EXPECT_EQ(EncodeDecodeFlops(m), enc + dec);
   TrainOptions t;
   t.model = m;

@@ -178,4 +178,8 @@ int64_t EncodeDecodeFlops(const ModelOptions& m) {
   return static_cast<int64_t>(Sum(EncoderLayerFlops(m)) + Sum(DecoderLayerFlops(m)));
 }
 
+int64_t EncodeFlops(const ModelOptions& m) {
+  return static_cast<int64_t>(Sum(EncoderLayerFlops(m)));
+}
+
 }  // namespace avatar::deepfake

@@ -126,6 +126,8 @@ struct TrainOptions {
 int64_t TrainingStepFlops(const TrainOptions& options, bool gan_active);
 // Forward FLOPs of encode + decode of one image.
 int64_t EncodeDecodeFlops(const ModelOptions& options);
+// Forward FLOPs of the encoder E alone on one image.
+int64_t EncodeFlops(const ModelOptions& options);
 
 }  // namespace avatar::deepfake
 

@@ -94,6 +94,14 @@ void BM_Chain(benchmark::State& state) {
     benchmark::DoNotOptimize(p->data());
   }
   state.SetItemsProcessed(state.iterations() * batch);
+  // The analytic convolution and linear FLOPs of E, D_S and E per frame (the MLPs add
+  // < 0.1 %), and the rate they ran at: against the machine's matmul peak
+  // (deepfake_bench --mode=peak) this bounds the frames/s any schedule of these layers gets.
+  const double flops = static_cast<double>(deepfake::EncodeDecodeFlops(model.options()) +
+                                           deepfake::EncodeFlops(model.options()));
+  state.counters["GFLOP_per_frame"] = flops / 1e9;
+  state.counters["GFLOPs"] = benchmark::Counter(flops / 1e9 * state.iterations() * batch,
+                                                benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Chain)
     ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}})
