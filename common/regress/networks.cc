@@ -1,9 +1,11 @@
 #include "common/regress/networks.h"
 
 #include <mutex>
+#include <string>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "common/util/status_macros.h"
 
 namespace avatar::regress {
 namespace {
@@ -47,6 +49,24 @@ constexpr IntField kIntFields[] = {{"options/stage1_steps", &RegressorOptions::s
 
 absl::Status NotARegressor(absl::string_view why) {
   return absl::InvalidArgumentError(absl::StrCat("not a regressor model: ", why));
+}
+
+// Reads `<prefix>_mean` and `<prefix>_std` (dim values each) into *mean and *std as
+// contiguous float vectors. false when neither is stored; an error names `what` when only
+// one is, or either has the wrong size.
+absl::StatusOr<bool> ReadStatistics(torch::serialize::InputArchive& archive,
+                                    const std::string& prefix, int dim, absl::string_view what,
+                                    torch::Tensor* mean, torch::Tensor* std) {
+  torch::Tensor m, d;
+  const bool has_mean = archive.try_read(prefix + "_mean", m, true);
+  const bool has_std = archive.try_read(prefix + "_std", d, true);
+  if (!has_mean && !has_std) return false;
+  if (!has_mean || !has_std || m.numel() != dim || d.numel() != dim) {
+    return NotARegressor(absl::StrCat("bad ", what));
+  }
+  *mean = m.to(torch::kFloat).reshape({dim}).contiguous();
+  *std = d.to(torch::kFloat).reshape({dim}).contiguous();
+  return true;
 }
 
 }  // namespace
@@ -169,26 +189,15 @@ absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputAr
     return NotARegressor(absl::StrCat("bad stored options: ", s.message()));
   }
   auto nets = std::make_unique<Networks>(o, dim);
-  torch::Tensor mean, std;
-  if (!archive.try_read("embedding_mean", mean, true) ||
-      !archive.try_read("embedding_std", std, true) || mean.numel() != dim ||
-      std.numel() != dim) {
-    return NotARegressor("missing or bad embedding statistics");
-  }
-  nets->embedding_mean = mean.to(torch::kFloat).reshape({dim}).contiguous();
-  nets->embedding_std = std.to(torch::kFloat).reshape({dim}).contiguous();
+  ASSIGN_OR_RETURN(const bool has_synthetic,
+                   ReadStatistics(archive, "embedding", dim, "embedding statistics",
+                                  &nets->embedding_mean, &nets->embedding_std));
+  if (!has_synthetic) return NotARegressor("missing embedding statistics");
   // The real set's statistics: absent in older models (the synthetic ones then serve both).
-  torch::Tensor real_mean, real_std;
-  const bool has_real_mean = archive.try_read("real_embedding_mean", real_mean, true);
-  const bool has_real_std = archive.try_read("real_embedding_std", real_std, true);
-  if (has_real_mean != has_real_std ||
-      (has_real_mean && (real_mean.numel() != dim || real_std.numel() != dim))) {
-    return NotARegressor("bad real-set embedding statistics");
-  }
-  if (has_real_mean) {
-    nets->real_embedding_mean = real_mean.to(torch::kFloat).reshape({dim}).contiguous();
-    nets->real_embedding_std = real_std.to(torch::kFloat).reshape({dim}).contiguous();
-  } else {
+  ASSIGN_OR_RETURN(const bool has_real,
+                   ReadStatistics(archive, "real_embedding", dim, "real-set embedding statistics",
+                                  &nets->real_embedding_mean, &nets->real_embedding_std));
+  if (!has_real) {
     nets->real_embedding_mean = nets->embedding_mean;
     nets->real_embedding_std = nets->embedding_std;
   }
