@@ -126,22 +126,32 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
   ExpressionFit out;
   ASSIGN_OR_RETURN(out.pose, FitRigidPose(context_, *mesh_, positions, landmarks_px, width,
                                           height, rigid_at(w), initial_pose));
-  // Residuals / inter-ocular of the used landmarks for weights `wt` and pose `cam_from_head`
-  // (the jaw-contour picks fixed).
-  const auto residuals = [&](const Eigen::VectorXf& wt, const Eigen::Isometry3d& cam_from_head,
-                             Eigen::Matrix3Xf* scratch) {
+  // Head-frame positions of the used markers for weights `wt` (the jaw-contour picks fixed,
+  // the calibration's offsets at wt's jawOpen added).
+  const auto markers_at = [&](const Eigen::VectorXf& wt, Eigen::Matrix3Xf* scratch) {
     Evaluate(wt, scratch);
+    const MarkerOffsets68 offsets = options.calibration.OffsetsAt(wt(rig::kJawOpen));
+    std::vector<Eigen::Vector3d> m(nl);
+    for (int i = 0; i < nl; ++i) {
+      m[i] = head::EvalSurfacePoint(*scratch, out.pose.markers[lms[i]]) + offsets[lms[i]];
+    }
+    return m;
+  };
+  // Residuals / inter-ocular of those markers seen from `cam_from_head`.
+  const auto project = [&](const std::vector<Eigen::Vector3d>& m,
+                           const Eigen::Isometry3d& cam_from_head) {
     Eigen::VectorXd r(2 * nl);
     const render::Camera& cam = out.pose.camera;
-    const MarkerOffsets68 offsets = options.calibration.OffsetsAt(wt(rig::kJawOpen));
     for (int i = 0; i < nl; ++i) {
-      Eigen::Vector3d x = cam_from_head * (head::EvalSurfacePoint(
-                                               *scratch, out.pose.markers[lms[i]]) +
-                                           offsets[lms[i]]);
+      Eigen::Vector3d x = cam_from_head * m[i];
       x.z() = std::max(x.z(), 1e-6);
       r.segment<2>(2 * i) = weight[lms[i]] * (landmarks_px[lms[i]] - cam.ProjectCam(x)) / iod;
     }
     return r;
+  };
+  const auto residuals = [&](const Eigen::VectorXf& wt, const Eigen::Isometry3d& cam_from_head,
+                             Eigen::Matrix3Xf* scratch) {
+    return project(markers_at(wt, scratch), cam_from_head);
   };
   const Eigen::VectorXd prior = options.PriorPerShape();
   const auto cost = [&](const Eigen::VectorXd& r, const Eigen::VectorXf& wt) {
@@ -170,7 +180,8 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
   for (int round = 0; round < options.rounds; ++round) {
     for (int step = 0; step < options.gauss_newton_steps; ++step) {
       const Eigen::Isometry3d pose = out.pose.camera.cam_from_world;
-      const Eigen::VectorXd r0 = residuals(w, pose, &scratch);
+      const std::vector<Eigen::Vector3d> m0 = markers_at(w, &scratch);
+      const Eigen::VectorXd r0 = project(m0, pose);
       const double c0 = cost(r0, w);
       Eigen::MatrixXd j(2 * nl, nu);  // d(prediction)/du = -d(residual)/du
       for (int k = 0; k < nw; ++k) {
@@ -184,7 +195,7 @@ absl::StatusOr<ExpressionFit> ExpressionFitter::Fit(
         Eigen::Vector3d rot = Eigen::Vector3d::Zero(), shift = Eigen::Vector3d::Zero();
         const double h = k < 3 ? kRotationStep : kTranslationStep;
         (k < 3 ? rot : shift)(k % 3) = h;
-        j.col(nw + k) = (r0 - residuals(w, moved(pose, rot, shift), &scratch)) / h;
+        j.col(nw + k) = (r0 - project(m0, moved(pose, rot, shift))) / h;  // same w: no rig
       }
       Eigen::VectorXd sw(2 * nl);
       for (int i = 0; i < nl; ++i) {
