@@ -5,6 +5,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
+#include <utility>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -69,8 +71,10 @@ class InverseRenderTest : public ::testing::Test {
   PoseParams truth_pose_;
   Eigen::VectorXf truth_w_;
 
-  // The target rendered by the solver's own finest-level renderer.
-  void SolveSoftTarget(const char* what) {
+  // The truth rendered by the solver's own finest-level renderer (*objective: that
+  // renderer, for scoring solves against it).
+  void RenderSoftTarget(render::ImageF* target,
+                        std::unique_ptr<SegObjective>* objective = nullptr) {
     SoftRasterOptions ro;
     ro.sigma_px = InverseRenderOptions().levels.back().sigma_px;
     auto obj = SegObjective::Create(scene_->rig, scene_->mesh, camera_, ro);
@@ -78,7 +82,13 @@ class InverseRenderTest : public ::testing::Test {
     ASSERT_TRUE((*obj)->SetTarget(render::ImageF(128, 128, 3)).ok());
     SegEvaluation ev;
     ASSERT_TRUE((*obj)->Evaluate(truth_pose_, truth_w_, false, &ev).ok());
-    SolveAndCheck(ev.image, what);
+    *target = std::move(ev.image);
+    if (objective != nullptr) *objective = *std::move(obj);
+  }
+  void SolveSoftTarget(const char* what) {
+    render::ImageF target;
+    ASSERT_NO_FATAL_FAILURE(RenderSoftTarget(&target));
+    SolveAndCheck(target, what);
   }
 };
 
@@ -152,20 +162,16 @@ TEST_F(InverseRenderTest, LandmarkAnchorHoldsAgainstAWrongTarget) {
 // levels (other blurs, other minima) still move the solve; keep_best returns the start, and
 // the last iterate is no better.
 TEST_F(InverseRenderTest, KeepBestNeverEndsAboveTheStart) {
-  SoftRasterOptions ro;
-  ro.sigma_px = InverseRenderOptions().levels.back().sigma_px;
-  auto obj = SegObjective::Create(scene_->rig, scene_->mesh, camera_, ro);
-  ASSERT_TRUE(obj.ok());
-  ASSERT_TRUE((*obj)->SetTarget(render::ImageF(128, 128, 3)).ok());
-  SegEvaluation ev;
-  ASSERT_TRUE((*obj)->Evaluate(truth_pose_, truth_w_, false, &ev).ok());
+  render::ImageF target;
+  std::unique_ptr<SegObjective> obj;
+  ASSERT_NO_FATAL_FAILURE(RenderSoftTarget(&target, &obj));
   InverseRenderOptions last_options;
   last_options.keep_best = false;
   auto best_solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_);
   auto last_solver = InverseRenderer::Create(scene_->rig, scene_->mesh, camera_, last_options);
   ASSERT_TRUE(best_solver.ok() && last_solver.ok());
-  auto best = (*best_solver)->Solve(ev.image, nullptr, truth_pose_, truth_w_);
-  auto last = (*last_solver)->Solve(ev.image, nullptr, truth_pose_, truth_w_);
+  auto best = (*best_solver)->Solve(target, nullptr, truth_pose_, truth_w_);
+  auto last = (*last_solver)->Solve(target, nullptr, truth_pose_, truth_w_);
   ASSERT_TRUE(best.ok()) << best.status();
   ASSERT_TRUE(last.ok()) << last.status();
   std::printf("started at the minimum: loss %.3e; last iterate %.3e (iteration %d), best %.3e "
@@ -178,8 +184,8 @@ TEST_F(InverseRenderTest, KeepBestNeverEndsAboveTheStart) {
   EXPECT_LE(best->final_loss, last->final_loss);
   // The returned point scores what the solve reports.
   SegEvaluation at_best;
-  ASSERT_TRUE((*obj)->SetTarget(ev.image).ok());
-  ASSERT_TRUE((*obj)->Evaluate(best->pose, best->weights, false, &at_best).ok());
+  ASSERT_TRUE(obj->SetTarget(target).ok());
+  ASSERT_TRUE(obj->Evaluate(best->pose, best->weights, false, &at_best).ok());
   EXPECT_NEAR(at_best.loss, best->final_loss, 1e-6 * std::max(best->final_loss, 1e-9));
 }
 
