@@ -17,7 +17,8 @@
 //              [--fit_start_at_truth] [--out_dir=D]
 //              Renders random rig samples and runs dlib + the landmark fitter in-process;
 //              also the detector's mean disagreement with the true markers per landmark;
-//              with --out_dir, D/truth.json and D/solved.json for per-frame analysis.
+//              with --out_dir, D/truth.json and D/solved.json for per-frame analysis, and
+//              D/truth_residuals.json (per frame the detector minus the true markers, / IOD).
 //   calibrate-markers --texture=T.png|--avatar_glb=A.glb [--frames=200] [--seed=1]
 //              [--yaw_max_deg=40] [--jaw_open_fraction=0.5] --out=table.txt
 //              Fits fit::MarkerCalibration to dlib on renders of the head at known
@@ -505,6 +506,7 @@ absl::Status Direct() {
   // the plain marker definitions: the detector's notion of each point against the rig's
   // marker, which a landmark solve can only absorb by moving pose or weights.
   std::vector<Eigen::Vector2d> bias(head::kNumLandmarks68, Eigen::Vector2d::Zero());
+  json residuals_json = json::array();  // per frame: 68 x (x, y) / IOD, or null (no face)
   for (const motion::FrameSolve& t : frames) {
     motion::FrameSolve got;
     got.time_s = t.time_s;
@@ -529,7 +531,14 @@ absl::Status Direct() {
       ASSIGN_OR_RETURN(auto rs, reprojector.Evaluate(got, kClipWidth, kClipHeight, fo.rigid.fov_x_deg, fa.landmarks));
       truth_reproj += rt.rms_iod;
       solve_reproj += rs.rms_iod;
-      for (int l = 0; l < head::kNumLandmarks68; ++l) bias[l] += rt.residual_px[l] / rt.iod_px;
+      json per_landmark = json::array();
+      for (int l = 0; l < head::kNumLandmarks68; ++l) {
+        bias[l] += rt.residual_px[l] / rt.iod_px;
+        per_landmark.push_back({rt.residual_px[l].x() / rt.iod_px, rt.residual_px[l].y() / rt.iod_px});
+      }
+      residuals_json.push_back(std::move(per_landmark));
+    } else {
+      residuals_json.push_back(nullptr);
     }
     truth.frames.push_back(t);
     solved.frames.push_back(got);
@@ -541,6 +550,7 @@ absl::Status Direct() {
     RETURN_IF_ERROR(WriteFile(dir + "/truth.json", tj));
     ASSIGN_OR_RETURN(std::string sj, motion::WritePerformanceJson(solved));
     RETURN_IF_ERROR(WriteFile(dir + "/solved.json", sj));
+    RETURN_IF_ERROR(WriteFile(dir + "/truth_residuals.json", residuals_json.dump()));
   }
   json bias_json = json::array();
   for (const Eigen::Vector2d& b : bias) {
