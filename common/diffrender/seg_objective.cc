@@ -152,8 +152,16 @@ absl::Status LandmarkAnchor::Validate(int num_vertices) const {
   if (!(scale_px > 0) || !std::isfinite(scale_px)) {
     return absl::InvalidArgumentError("LandmarkAnchor.scale_px must be finite and > 0");
   }
-  if (!(prior >= 0) || !std::isfinite(prior)) {
+  if (prior.size() != 0 && prior.size() != rig::kNumArkitShapes) {
+    return absl::InvalidArgumentError(absl::StrCat("LandmarkAnchor.prior needs ",
+                                                   rig::kNumArkitShapes, " entries or none (got ",
+                                                   prior.size(), ")"));
+  }
+  if (!prior.allFinite() || (prior.array() < 0).any()) {
     return absl::InvalidArgumentError("LandmarkAnchor.prior must be finite and >= 0");
+  }
+  if (!(l1_prior >= 0) || !std::isfinite(l1_prior)) {
+    return absl::InvalidArgumentError("LandmarkAnchor.l1_prior must be finite and >= 0");
   }
   const size_t k = markers.size();
   if (target_px.size() != k || (!offset_constant.empty() && offset_constant.size() != k) ||
@@ -275,11 +283,12 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
           2 * ck * camera_.fy * iz * r.y(),
           -2 * ck * iz * iz * (camera_.fx * p.x() * r.x() + camera_.fy * p.y() * r.y());
     }
-    const double cp = anchor_.weight * anchor_.prior / num_markers;
-    if (cp > 0) {
+    if (HasWeightPrior()) {
+      const double c_prior = anchor_.weight / num_markers;
       for (int i = 0; i < rig::kNumArkitShapes; ++i) {
         const double w = std::clamp(static_cast<double>(weights[i]), 0.0, 1.0);
-        lm_loss += cp * w * w;
+        const double p = anchor_.prior.size() != 0 ? anchor_.prior[i] : 0.0;
+        lm_loss += c_prior * (p * w * w + 2 * anchor_.l1_prior * w);
       }
     }
     out->landmark_loss = lm_loss;
@@ -321,11 +330,12 @@ absl::Status SegObjective::Evaluate(const PoseParams& pose, const Eigen::VectorX
   }
   if (auto s = WeightGradient(weights, g_shape, &out->grad_weights); !s.ok()) return s;
   out->grad_weights[rig::kJawOpen] += g_jaw_open;
-  if (num_markers > 0 && anchor_.prior > 0) {
-    const double cp = anchor_.weight * anchor_.prior / num_markers;
+  if (num_markers > 0 && HasWeightPrior()) {
+    const double c_prior = anchor_.weight / num_markers;
     for (int i = 0; i < rig::kNumArkitShapes; ++i) {
       const double w = std::clamp(static_cast<double>(weights[i]), 0.0, 1.0);
-      out->grad_weights[i] += 2 * cp * w;
+      const double p = anchor_.prior.size() != 0 ? anchor_.prior[i] : 0.0;
+      out->grad_weights[i] += c_prior * (2 * p * w + 2 * anchor_.l1_prior);
     }
   }
   return absl::OkStatus();

@@ -55,13 +55,17 @@ struct LandmarkAnchor {
   std::vector<double> marker_weight;
   double scale_px = 1;  // normaliser, e.g. the targets' inter-ocular distance in pixels
   double weight = 0;    // 0: no landmark term
-  // L2 prior on the weights in the landmark fit's units (fit::ExpressionFitOptions::prior):
-  // adds weight / K * prior * |w|^2. The landmark part of the objective is then 2 weight / K
-  // times the fit's cost (0.5 sum_k |r_k|^2 + 0.5 prior |w|^2, r_k the weighted miss over
-  // scale_px) and, without the image term, has the fit's minimum. 0: none.
-  double prior = 0;
+  // The landmark fit's priors on the weights, in its units (fit::ExpressionFitOptions::
+  // PriorPerShape and l1_prior): adds weight / K * (sum_j prior_j w_j^2 + 2 l1_prior sum_j w_j).
+  // The landmark part of the objective is then 2 weight / K times the fit's cost
+  // (0.5 sum_k |r_k|^2 + 0.5 sum_j prior_j w_j^2 + l1_prior sum_j w_j, r_k the weighted miss
+  // over scale_px) and, without the image term, has the fit's minimum (up to the fit's Huber
+  // weighting of misses beyond its threshold). prior: empty (none) or one per ARKit shape.
+  Eigen::VectorXd prior;
+  double l1_prior = 0;
   // INVALID_ARGUMENT for mismatched sizes, a vertex outside [0, num_vertices), non-finite
-  // values, scale_px <= 0, weight < 0, prior < 0 or a marker_weight < 0.
+  // values, scale_px <= 0, weight < 0, a prior of another size or < 0, l1_prior < 0 or a
+  // marker_weight < 0.
   absl::Status Validate(int num_vertices) const;
 };
 
@@ -107,6 +111,7 @@ class SegObjective {
 
  private:
   SegObjective() = default;
+  bool HasWeightPrior() const { return anchor_.prior.size() != 0 || anchor_.l1_prior > 0; }
   const rig::Rig* rig_ = nullptr;
   const head::HeadMesh* mesh_ = nullptr;
   render::Camera camera_;

@@ -218,17 +218,22 @@ TEST_F(SegObjectiveTest, LandmarkAnchorGradientsMatchFiniteDifferences) {
   EXPECT_GT(share, 0);
   EXPECT_NEAR(e_doubled.landmark_loss, e_none.landmark_loss + 3 * share,
               1e-9 * e_none.landmark_loss);
-  // The prior adds weight / K * prior * |w|^2 to the landmark term and its gradient.
+  // The priors add weight / K * (sum_j prior_j w_j^2 + 2 l1 sum_j w_j) to the landmark term
+  // and their derivatives to its gradient; the pose gradient is unchanged.
   LandmarkAnchor with_prior = anchor;
-  with_prior.prior = 0.01;
+  with_prior.prior = Eigen::VectorXd::Constant(rig::kNumArkitShapes, 0.01);
+  with_prior.prior[rig::kJawOpen] = 0.002;
+  with_prior.l1_prior = 0.003;
   SegEvaluation e_prior;
   ASSERT_TRUE(obj_->SetLandmarkAnchor(with_prior).ok());
   ASSERT_TRUE(obj_->Evaluate(pose, w, true, &e_prior).ok());
-  const double cp = anchor.weight * with_prior.prior / static_cast<double>(anchor.markers.size());
+  const double c_prior = anchor.weight / static_cast<double>(anchor.markers.size());
+  const Eigen::VectorXd wd = w.cast<double>();
   EXPECT_NEAR(e_prior.landmark_loss - anchored.landmark_loss,
-              cp * w.cast<double>().squaredNorm(), 1e-12);
+              c_prior * (wd.cwiseAbs2().dot(with_prior.prior) + 2 * 0.003 * wd.sum()), 1e-12);
   for (int k : {rig::kJawOpen, rig::kMouthSmileLeft, rig::kEyeBlinkLeft}) {
-    EXPECT_NEAR(e_prior.grad_weights[k] - anchored.grad_weights[k], 2 * cp * w[k], 1e-9)
+    EXPECT_NEAR(e_prior.grad_weights[k] - anchored.grad_weights[k],
+                c_prior * (2 * with_prior.prior[k] * wd[k] + 2 * 0.003), 1e-9)
         << rig::ArkitShapeNames()[k];
   }
   EXPECT_LE((e_prior.grad_pose - anchored.grad_pose).cwiseAbs().maxCoeff(), 1e-12);
@@ -267,9 +272,15 @@ TEST_F(SegObjectiveTest, LandmarkAnchorBadInput) {
   a.weight = -1;
   EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("weight"));
   a.weight = 1;
-  a.prior = -0.1;
-  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("prior"));
-  a.prior = 0;
+  a.prior = Eigen::VectorXd::Constant(3, 0.01);
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("prior needs 52 entries or none (got 3)"));
+  a.prior = Eigen::VectorXd::Constant(rig::kNumArkitShapes, 0.01);
+  a.prior[7] = -0.1;
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("prior must be finite"));
+  a.prior.resize(0);
+  a.l1_prior = -1;
+  EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("l1_prior"));
+  a.l1_prior = 0;
   a.marker_weight = {1.0, 2.0};
   EXPECT_THAT(obj_->SetLandmarkAnchor(a).message(), HasSubstr("marker weights (got 2)"));
   a.marker_weight = {1.0, -0.5, 2.0};

@@ -96,7 +96,10 @@ diffrender::LandmarkAnchor CropLandmarkAnchor(const fit::ExpressionFitOptions& f
   const fit::Landmarks68 in_crop = face::LandmarksInCrop(landmarks, image_from_crop);
   diffrender::LandmarkAnchor anchor;
   anchor.weight = weight;
-  anchor.prior = with_prior ? fit_options.prior : 0.0;
+  if (with_prior) {
+    anchor.prior = fit_options.PriorPerShape();
+    anchor.l1_prior = fit_options.l1_prior;
+  }
   anchor.scale_px = std::max(1e-6, fit::InterOcularPx(in_crop));
   const bool calibrated = !fit_options.calibration.IsZero();
   const fit::LandmarkWeights68 noise_weight = fit_options.weight_by_detector_noise

@@ -46,13 +46,14 @@ struct MotionStageOptions {
   // by the detector's noise as landmark_fit weights it (weight_by_detector_noise).
   // Since session 12: 0.42° / 0.59°, jawOpen 0.060 / 0.045.
   double inverse_rendering_landmark_weight = 1000;
-  // The landmark term carries landmark_fit's L2 prior on the weights (LandmarkAnchor::prior
-  // = landmark_fit.prior), so that term alone has the landmark solve's minimum and only the
-  // image term moves a solve away from it. Without it (before session 14) the solve moved
-  // toward the landmarks' unregularised fit, weights chasing the detector's noise: on the
-  // still face 0.073 weight change per frame against the landmark solve's 0.028. With it,
-  // 0.029; on the two synthetic avatar clips pose 0.42° / 0.59° -> 0.39° / 0.53°, jawOpen
-  // 0.060 / 0.045 -> 0.046 / 0.051 (docs/PERFORMANCE.md, session 14). false: no prior.
+  // The landmark term carries landmark_fit's priors on the weights (LandmarkAnchor::prior =
+  // landmark_fit.PriorPerShape(), l1_prior), so that term alone has the landmark solve's
+  // minimum and only the image term moves a solve away from it. Without them (before
+  // session 14) the solve moved toward the landmarks' unregularised fit, weights chasing the
+  // detector's noise: on the still face 0.073 weight change per frame against the landmark
+  // solve's 0.028. With them, 0.029; on the two synthetic avatar clips pose 0.42° / 0.59° ->
+  // 0.39° / 0.53°, jawOpen 0.060 / 0.045 -> 0.046 / 0.051 (docs/PERFORMANCE.md, session 14).
+  // false: no prior.
   bool inverse_rendering_landmark_prior = true;
   fit::ExpressionFitOptions landmark_fit;
   // Calibrates landmark_fit's markers to dlib on renders of the avatar (its mesh and texture)
