@@ -15,8 +15,10 @@
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
-//                [--probe_embeddings] [--ir_landmark_weight=W]
-//                [--fit_prior=P] [--fit_l1_prior=P] [--fit_rounds=N] [--fit_joint_pose=false]
+//                [--probe_embeddings] [--ir_landmark_weight=W] [--ir_landmark_prior=0|1]
+//                [--ir_keep_best=0|1]
+//                [--fit_prior=P] [--fit_jaw_open_prior=P] [--fit_l1_prior=P] [--fit_rounds=N]
+//                [--fit_joint_pose=false]
 //                [--fit_noise_weighting=false]
 //                --out=performance.json
 #include <cstdio>
@@ -90,14 +92,11 @@ ABSL_FLAG(double, ir_landmark_weight, -1,
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
           "keeps the default)");
 ABSL_FLAG(int, ir_landmark_prior, -1,
-          "with --solver=inverse-rendering: 1 gives the landmark term the landmark fit's prior "
+          "with --solver=inverse-rendering: 1 gives the landmark term the landmark fit's priors "
           "(MotionStageOptions.inverse_rendering_landmark_prior), 0 none; < 0 keeps the default");
 ABSL_FLAG(int, ir_keep_best, -1,
           "with --solver=inverse-rendering: 1 returns the lowest-loss finest-level iterate "
           "(InverseRenderOptions.keep_best), 0 the last; < 0 keeps the default");
-ABSL_FLAG(double, ir_lr_decay, -1,
-          "with --solver=inverse-rendering: InverseRenderOptions.lr_decay_per_epoch; < 0 keeps "
-          "the default");
 ABSL_FLAG(int, marker_calibration_renders, 0,
           "as MotionOptions.marker_calibration_renders (0 default, -1 off); needs --avatar_key");
 
@@ -216,9 +215,6 @@ absl::Status Run() {
   }
   if (absl::GetFlag(FLAGS_ir_keep_best) >= 0) {
     options.inverse_rendering.keep_best = absl::GetFlag(FLAGS_ir_keep_best) > 0;
-  }
-  if (absl::GetFlag(FLAGS_ir_lr_decay) >= 0) {
-    options.inverse_rendering.lr_decay_per_epoch = absl::GetFlag(FLAGS_ir_lr_decay);
   }
 
   // The stage inputs as the coordinator passes them, from the storage layout.

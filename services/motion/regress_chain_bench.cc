@@ -95,7 +95,7 @@ void BM_Chain(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * batch);
   // The analytic convolution and linear FLOPs of E, D_S and E per frame (the MLPs add
-  // < 0.1 %), and the rate they ran at: against the machine's matmul peak
+  // < 0.5 %), and the rate they ran at: against the machine's matmul peak
   // (deepfake_bench --mode=peak) this bounds the frames/s any schedule of these layers gets.
   const double flops = static_cast<double>(deepfake::EncodeDecodeFlops(model.options()) +
                                            deepfake::EncodeFlops(model.options()));
