@@ -181,12 +181,14 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
     }
     Networks& nets = *impl->nets;
     const torch::Tensor se = EmbeddingTensor(synthetic_embeddings);
+    const torch::Tensor re =
+        real.empty() ? torch::empty({0, dim}) : EmbeddingTensor(real_embeddings);
     StandardizationOf(se, &nets.embedding_mean, &nets.embedding_std);
     nets.real_embedding_mean = nets.embedding_mean;
     nets.real_embedding_std = nets.embedding_std;
     if (real_separately) {
       torch::Tensor real_sd;
-      StandardizationOf(EmbeddingTensor(real_embeddings), &nets.real_embedding_mean, &real_sd);
+      StandardizationOf(re, &nets.real_embedding_mean, &real_sd);
       // Never divide by less than the synthetic deviation: a clip that hardly moves (a still
       // face) varies by its noise alone, and scaling that up to unit variance made the
       // predictions jitter (docs/PERFORMANCE.md, session 13).
@@ -217,8 +219,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
       ++real_labelled;
     }
     LabelTensors(real_labels, options, &d.real_pose, &d.real_jaw, &d.real_expression, nullptr);
-    d.real_e = real.empty() ? torch::empty({0, dim})
-                            : nets.Standardize(EmbeddingTensor(real_embeddings), /*real=*/true);
+    d.real_e = real.empty() ? re : nets.Standardize(re, /*real=*/true);
     report = RunStages(nets, d, cancel, progress);
     for (auto& p : nets.landmark->parameters()) p.requires_grad_(false);
     for (auto& p : nets.PoseJawExpressionParameters()) p.requires_grad_(false);
