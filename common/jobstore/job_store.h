@@ -1,7 +1,8 @@
 // JobStore: durable records for the coordinator (jobs, videos, uploads, avatars). Each
 // record is an opaque serialized proto plus a few indexed columns; updates are optimistic
 // (compare-and-set on version) so concurrent coordinators never lose a write.
-// Embedded backend: SQLite in WAL mode (sqlite_job_store.h); PostgreSQL later, same tests.
+// Embedded backend: SQLite in WAL mode (sqlite_job_store.h); shared: PostgreSQL
+// (postgres_job_store.h); both pass the same conformance suite.
 #ifndef AVATAR_COMMON_JOBSTORE_JOB_STORE_H_
 #define AVATAR_COMMON_JOBSTORE_JOB_STORE_H_
 

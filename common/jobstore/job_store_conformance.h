@@ -1,4 +1,4 @@
-// Reusable GoogleTest conformance suite for JobStore backends (memory, SQLite, later
+// Reusable GoogleTest conformance suite for JobStore backends (memory, SQLite,
 // PostgreSQL). A backend's test registers it once from a static initializer:
 //   static const bool kRegistered = [] {
 //     RegisterJobStoreConformanceTests("MemoryJobStore", {[] { return NewMemoryJobStore(); }});

@@ -111,6 +111,41 @@ bool IsAfterCursor(const Record& record, const ListCursor& cursor) {
          (record.create_time_us == cursor.create_time_us && record.id < cursor.id);
 }
 
+bool NewerFirst(const Record& a, const Record& b) {
+  return a.create_time_us != b.create_time_us ? a.create_time_us > b.create_time_us
+                                              : a.id > b.id;
+}
+
+void SortNewestFirstUnique(std::vector<Record>* records) {
+  std::sort(records->begin(), records->end(), NewerFirst);
+  records->erase(std::unique(records->begin(), records->end(),
+                             [](const Record& a, const Record& b) {
+                               return a.kind == b.kind && a.id == b.id;
+                             }),
+                 records->end());
+}
+
+absl::Status RecordNotFoundError(absl::string_view kind, absl::string_view id) {
+  return absl::NotFoundError(absl::StrCat(kind, " \"", id, "\" not found"));
+}
+
+absl::Status AltKeyNotFoundError(absl::string_view kind, absl::string_view tenant,
+                                 absl::string_view alt_key) {
+  return absl::NotFoundError(absl::StrCat(kind, " with alt_key \"", alt_key,
+                                          "\" not found for tenant \"", tenant, "\""));
+}
+
+absl::Status RecordExistsError(const Record& record) {
+  return absl::AlreadyExistsError(
+      absl::StrCat(record.kind, " \"", record.id, "\" already exists"));
+}
+
+absl::Status AltKeyExistsError(const Record& record) {
+  return absl::AlreadyExistsError(absl::StrCat(record.kind, " with alt_key \"",
+                                               record.alt_key, "\" already exists for tenant \"",
+                                               record.tenant, "\""));
+}
+
 absl::Status VersionConflictError(absl::string_view kind, absl::string_view id,
                                   int64_t stored_version, int64_t expected_version) {
   return absl::AbortedError(absl::StrCat(

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
@@ -43,6 +44,19 @@ absl::StatusOr<ListCursor> DecodePageToken(absl::string_view token, absl::string
                                            absl::string_view tenant);
 // True if `record` comes strictly after `cursor` in List order.
 bool IsAfterCursor(const Record& record, const ListCursor& cursor);
+// List order: newest first (create_time_us desc, then id desc).
+bool NewerFirst(const Record& a, const Record& b);
+// Sorts into List order and drops repeats of one (kind, id): what ListByState returns when a
+// backend gathers its rows state by state (a state named twice must not repeat records).
+void SortNewestFirstUnique(std::vector<Record>* records);
+
+// The errors every backend reports the same way: NOT_FOUND for (kind, id) and for an alt_key
+// lookup, ALREADY_EXISTS for a taken id or alt_key.
+absl::Status RecordNotFoundError(absl::string_view kind, absl::string_view id);
+absl::Status AltKeyNotFoundError(absl::string_view kind, absl::string_view tenant,
+                                 absl::string_view alt_key);
+absl::Status RecordExistsError(const Record& record);
+absl::Status AltKeyExistsError(const Record& record);
 
 // ABORTED status for a failed compare-and-set, naming both versions.
 absl::Status VersionConflictError(absl::string_view kind, absl::string_view id,

@@ -19,12 +19,6 @@ namespace {
 using RecordKey = std::pair<std::string, std::string>;                 // kind, id
 using AltKey = std::tuple<std::string, std::string, std::string>;      // kind, tenant, alt
 
-// Newest first, as List returns them.
-bool NewerFirst(const Record& a, const Record& b) {
-  return a.create_time_us != b.create_time_us ? a.create_time_us > b.create_time_us
-                                              : a.id > b.id;
-}
-
 class MemoryJobStore : public JobStore {
  public:
   absl::StatusOr<Record> Create(const Record& record) override {
@@ -32,8 +26,7 @@ class MemoryJobStore : public JobStore {
     absl::MutexLock lock(&mu_);
     RecordKey key{record.kind, record.id};
     if (records_.count(key) != 0) {
-      return absl::AlreadyExistsError(
-          absl::StrCat(record.kind, " \"", record.id, "\" already exists"));
+      return RecordExistsError(record);
     }
     AltKey alt{record.kind, record.tenant, record.alt_key};
     if (!record.alt_key.empty() && alt_index_.count(alt) != 0) {
@@ -63,8 +56,7 @@ class MemoryJobStore : public JobStore {
     absl::MutexLock lock(&mu_);
     auto it = alt_index_.find(AltKey{std::string(kind), std::string(tenant), std::string(alt_key)});
     if (it == alt_index_.end()) {
-      return absl::NotFoundError(absl::StrCat(kind, " with alt_key \"", alt_key,
-                                              "\" not found for tenant \"", tenant, "\""));
+      return AltKeyNotFoundError(kind, tenant, alt_key);
     }
     return records_.at(RecordKey{std::string(kind), it->second});
   }
@@ -147,7 +139,7 @@ class MemoryJobStore : public JobStore {
 
  private:
   static absl::Status NotFound(absl::string_view kind, absl::string_view id) {
-    return absl::NotFoundError(absl::StrCat(kind, " \"", id, "\" not found"));
+    return RecordNotFoundError(kind, id);
   }
 
   // Tenant-scoped lookup: a record of another tenant is reported as missing, not forbidden,

@@ -65,7 +65,7 @@ Record ReadRecord(const Statement& s) {
 }
 
 absl::Status NotFound(absl::string_view kind, absl::string_view id) {
-  return absl::NotFoundError(absl::StrCat(kind, " \"", id, "\" not found"));
+  return RecordNotFoundError(kind, id);
 }
 
 class SqliteJobStore : public JobStore {
@@ -116,12 +116,9 @@ class SqliteJobStore : public JobStore {
         // Which constraint: SQLite names the columns, e.g. "records.kind, records.tenant,
         // records.alt_key" for the alt-key index.
         if (std::string(sqlite3_errmsg(db_)).find("alt_key") != std::string::npos) {
-          return absl::AlreadyExistsError(absl::StrCat(
-              record.kind, " with alt_key \"", record.alt_key,
-              "\" already exists for tenant \"", record.tenant, "\""));
+          return AltKeyExistsError(record);
         }
-        return absl::AlreadyExistsError(
-            absl::StrCat(record.kind, " \"", record.id, "\" already exists"));
+        return RecordExistsError(record);
       }
       return step.status();
     }
@@ -153,8 +150,7 @@ class SqliteJobStore : public JobStore {
     get_by_alt_.BindText(3, alt_key);
     ASSIGN_OR_RETURN(bool row, get_by_alt_.Step());
     if (!row) {
-      return absl::NotFoundError(absl::StrCat(kind, " with alt_key \"", alt_key,
-                                              "\" not found for tenant \"", tenant, "\""));
+      return AltKeyNotFoundError(kind, tenant, alt_key);
     }
     return ReadRecord(get_by_alt_);
   }
@@ -247,16 +243,7 @@ class SqliteJobStore : public JobStore {
         out.push_back(ReadRecord(by_state_));
       }
     }
-    std::sort(out.begin(), out.end(), [](const Record& a, const Record& b) {
-      return a.create_time_us != b.create_time_us ? a.create_time_us > b.create_time_us
-                                                  : a.id > b.id;
-    });
-    // A state listed twice must not return its records twice.
-    out.erase(std::unique(out.begin(), out.end(),
-                          [](const Record& a, const Record& b) {
-                            return a.kind == b.kind && a.id == b.id;
-                          }),
-              out.end());
+    SortNewestFirstUnique(&out);
     return out;
   }
 
