@@ -6,15 +6,17 @@ avatar_library(avatar_jobstore
   DEPS avatar_util SQLite::SQLite3 PostgreSQL::PostgreSQL absl::status absl::statusor
        absl::strings absl::str_format absl::synchronization absl::time)
 
+# A real PostgreSQL server for tests and the benchmark (initdb + postgres on a free loopback
+# port, in a temporary directory).
+avatar_library(avatar_postgres_test_server
+  SRCS postgres_test_server.cc
+  DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings)
+
 if(AVATAR_BUILD_TESTS)
   # Test-only library: backends (memory, SQLite, PostgreSQL) register it from tests.
   avatar_library(avatar_jobstore_conformance
     SRCS job_store_conformance.cc
     DEPS avatar_jobstore GTest::gtest Threads::Threads)
-  # A real PostgreSQL server for tests (initdb + postgres on a free loopback port).
-  avatar_library(avatar_postgres_test_server
-    SRCS postgres_test_server.cc
-    DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings)
   avatar_test(postgres_job_store_test
     SRCS postgres_job_store_test.cc
     DEPS avatar_jobstore avatar_jobstore_conformance avatar_postgres_test_server
@@ -25,4 +27,5 @@ if(AVATAR_BUILD_TESTS)
     TIMEOUT 120)
 endif()
 
-avatar_benchmark(jobstore_bench SRCS jobstore_bench.cc DEPS avatar_jobstore)
+avatar_benchmark(jobstore_bench SRCS jobstore_bench.cc
+  DEPS avatar_jobstore avatar_postgres_test_server)

@@ -1,15 +1,20 @@
-// SQLite JobStore latency/throughput: Get of an existing record, Update (CAS) of one record,
-// Create, and a List page. Run:
+// JobStore latency/throughput, SQLite (/0) against PostgreSQL (/1, a local server this
+// binary starts: postgres_test_server.h, loopback TCP, fsync and synchronous_commit off, as
+// SQLite's synchronous=NORMAL skips the per-commit fsync too): Get of an existing record,
+// Update (CAS) of one record, Create, and a List page. Run:
 //   jobstore_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 // and read the medians (Get latency = time per iteration; Update throughput = items/s).
 #include <stdlib.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
 
 #include "absl/strings/str_cat.h"
 #include "benchmark/benchmark.h"
+#include "common/jobstore/postgres_job_store.h"
+#include "common/jobstore/postgres_test_server.h"
 #include "common/jobstore/sqlite_job_store.h"
 
 namespace avatar {
@@ -21,16 +26,30 @@ constexpr int kPreloadedRecords = 10000;
 
 struct BenchStore {
   std::string dir;
+  std::unique_ptr<PostgresTestServer> server;
   std::unique_ptr<JobStore> store;
 
-  BenchStore() {
-    std::string pattern =
-        std::filesystem::temp_directory_path().string() + "/jobstore_bench_XXXXXX";
-    if (::mkdtemp(pattern.data()) == nullptr) std::abort();
-    dir = pattern;
-    SqliteJobStoreOptions options;
-    options.path = dir + "/jobs.db";
-    auto opened = OpenSqliteJobStore(options);
+  explicit BenchStore(bool postgres) {
+    absl::StatusOr<std::unique_ptr<JobStore>> opened;
+    if (postgres) {
+      auto started = PostgresTestServer::Start();
+      if (!started.ok()) {
+        std::fprintf(stderr, "%s\n", started.status().ToString().c_str());
+        std::abort();
+      }
+      server = std::move(started).value();
+      PostgresJobStoreOptions options;
+      options.conninfo = server->conninfo();
+      opened = OpenPostgresJobStore(options);
+    } else {
+      std::string pattern =
+          std::filesystem::temp_directory_path().string() + "/jobstore_bench_XXXXXX";
+      if (::mkdtemp(pattern.data()) == nullptr) std::abort();
+      dir = pattern;
+      SqliteJobStoreOptions options;
+      options.path = dir + "/jobs.db";
+      opened = OpenSqliteJobStore(options);
+    }
     if (!opened.ok()) std::abort();
     store = std::move(opened).value();
     for (int i = 0; i < kPreloadedRecords; ++i) {
@@ -46,19 +65,22 @@ struct BenchStore {
   }
   ~BenchStore() {
     store.reset();
-    std::filesystem::remove_all(dir);
+    if (!dir.empty()) std::filesystem::remove_all(dir);
   }
 };
 
-// One preloaded store shared by all benchmarks and repetitions (preloading takes seconds);
-// Create adds to it and Update rewrites one record, neither changes what Get/List measure.
-BenchStore& Shared() {
-  static BenchStore bench;  // destroyed at exit, removing its directory
-  return bench;
+// One preloaded store per backend shared by all benchmarks and repetitions (preloading takes
+// seconds); Create adds to it and Update rewrites one record, neither changes what Get/List
+// measure.
+BenchStore& Shared(const benchmark::State& state) {
+  static BenchStore* stores[2] = {nullptr, nullptr};
+  const int backend = static_cast<int>(state.range(0));
+  if (stores[backend] == nullptr) stores[backend] = new BenchStore(backend == 1);
+  return *stores[backend];
 }
 
-void BM_SqliteGet(benchmark::State& state) {
-  BenchStore& bench = Shared();
+void BM_Get(benchmark::State& state) {
+  BenchStore& bench = Shared(state);
   int i = 0;
   for (auto _ : state) {
     auto r = bench.store->Get("job", absl::StrCat("job_", (i++ * 7919) % kPreloadedRecords),
@@ -68,10 +90,10 @@ void BM_SqliteGet(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations());
 }
-BENCHMARK(BM_SqliteGet)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Get)->ArgName("postgres")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-void BM_SqliteUpdate(benchmark::State& state) {
-  BenchStore& bench = Shared();
+void BM_Update(benchmark::State& state) {
+  BenchStore& bench = Shared(state);
   auto current = bench.store->Get("job", "job_42", "");
   if (!current.ok()) std::abort();
   Record record = *current;
@@ -86,10 +108,10 @@ void BM_SqliteUpdate(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations());
 }
-BENCHMARK(BM_SqliteUpdate)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Update)->ArgName("postgres")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-void BM_SqliteCreate(benchmark::State& state) {
-  BenchStore& bench = Shared();
+void BM_Create(benchmark::State& state) {
+  BenchStore& bench = Shared(state);
   static int i = 0;  // ids stay unique across repetitions
   for (auto _ : state) {
     Record r;
@@ -102,18 +124,18 @@ void BM_SqliteCreate(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations());
 }
-BENCHMARK(BM_SqliteCreate)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_Create)->ArgName("postgres")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 // One 50-record page of one tenant's 1000+ records (newest first).
-void BM_SqliteListPage(benchmark::State& state) {
-  BenchStore& bench = Shared();
+void BM_ListPage(benchmark::State& state) {
+  BenchStore& bench = Shared(state);
   for (auto _ : state) {
     auto page = bench.store->List("job", "tenant_3", 50, "");
     if (!page.ok() || page->records.size() != 50) state.SkipWithError("List failed");
   }
   state.SetItemsProcessed(state.iterations() * 50);
 }
-BENCHMARK(BM_SqliteListPage)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_ListPage)->ArgName("postgres")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 }  // namespace
 }  // namespace avatar

@@ -1,6 +1,9 @@
 # Kubernetes deployment of the distributed mode: one coordinator (StatefulSet: owns the
-# object + job stores on its volume) and one Deployment per worker type.
+# object store on its volume; job records in the PostgreSQL the cluster runs, e.g. a managed
+# instance or an operator's, at avatar-postgres:5432) and one Deployment per worker type.
 #   kubectl create secret generic avatar-internal --from-literal=token="$(openssl rand -hex 24)"
+#   kubectl create secret generic avatar-pgpass \
+#       --from-literal=pgpass="avatar-postgres:5432:avatar:avatar:$DB_PASSWORD"
 #   kubectl apply -f deploy/k8s/avatar.yaml
 # Only the coordinator's Service is meant for clients; put TLS (--tls_cert/--tls_key) and
 # --auth_tokens on it before exposing it beyond the cluster.
@@ -28,16 +31,21 @@ spec:
           args:
             - --mode=coordinator
             - --listen=0.0.0.0:50051
+            - --job_store=postgresql://avatar@avatar-postgres:5432/avatar
             - --peers=ingestion=avatar-ingestion:50051,training=avatar-training:50051,appearance=avatar-appearance:50051,motion=avatar-motion:50051
             - --internal_token_file=/secrets/token
+          env: [{name: PGPASSFILE, value: /pgpass/pgpass}]
           ports: [{containerPort: 50051}]
           readinessProbe: {grpc: {port: 50051}}
           volumeMounts:
             - {name: data, mountPath: /data}
             - {name: internal, mountPath: /secrets, readOnly: true}
+            - {name: pgpass, mountPath: /pgpass, readOnly: true}
       volumes:
         - name: internal
           secret: {secretName: avatar-internal}
+        - name: pgpass
+          secret: {secretName: avatar-pgpass, defaultMode: 0600}
   volumeClaimTemplates:
     - metadata: {name: data}
       spec:

@@ -19,6 +19,11 @@ ABSL_FLAG(std::string, mode, "all",
 ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
           "HOST:PORT to listen on (loopback by default; 0.0.0.0:PORT to serve the network)");
 ABSL_FLAG(std::string, data_dir, "", "object store, job database and scratch (required)");
+ABSL_FLAG(std::string, job_store, "",
+          "coordinator/all: empty = SQLite in data_dir; postgresql://USER@HOST:PORT/DB = the "
+          "shared PostgreSQL job store (password from the URI, PGPASSWORD or ~/.pgpass)");
+ABSL_FLAG(std::string, job_store_schema, "avatar",
+          "PostgreSQL schema of the job store (created if missing)");
 ABSL_FLAG(std::string, peers, "",
           "coordinator mode: worker addresses, e.g. ingestion=h1:50052,training=h2:50053");
 ABSL_FLAG(std::string, internal_token_file, "",
@@ -79,6 +84,8 @@ int main(int argc, char** argv) {
   options.mode = absl::GetFlag(FLAGS_mode);
   options.listen = absl::GetFlag(FLAGS_listen);
   options.data_dir = absl::GetFlag(FLAGS_data_dir);
+  options.job_store = absl::GetFlag(FLAGS_job_store);
+  options.job_store_schema = absl::GetFlag(FLAGS_job_store_schema);
   options.auth_tokens_file = absl::GetFlag(FLAGS_auth_tokens);
   options.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
   options.tls_key_file = absl::GetFlag(FLAGS_tls_key);

@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
+#include "common/jobstore/postgres_job_store.h"
 #include "common/jobstore/sqlite_job_store.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/rpc/auth.h"
@@ -122,9 +123,16 @@ class ServerImpl : public AvatarServer {
     }
 
     if (!worker_mode) {
-      SqliteJobStoreOptions js;
-      js.path = (std::filesystem::path(o.data_dir) / "jobs.sqlite").string();
-      ASSIGN_OR_RETURN(jobs_, OpenSqliteJobStore(js));
+      if (o.job_store.empty()) {
+        SqliteJobStoreOptions js;
+        js.path = (std::filesystem::path(o.data_dir) / "jobs.sqlite").string();
+        ASSIGN_OR_RETURN(jobs_, OpenSqliteJobStore(js));
+      } else {
+        PostgresJobStoreOptions js;
+        js.conninfo = o.job_store;
+        js.schema = o.job_store_schema;
+        ASSIGN_OR_RETURN(jobs_, OpenPostgresJobStore(js));
+      }
       UploadOptions uo;
       uo.max_upload_bytes = o.max_upload_bytes;
       uo.scratch_dir = scratch;
@@ -232,6 +240,16 @@ absl::Status ServerOptions::Validate() const {
   if (ParseWorkerType(mode, &t) && storage_address.empty()) {
     return absl::InvalidArgumentError(
         absl::StrCat("mode '", mode, "' needs the coordinator's address for storage"));
+  }
+  if (!job_store.empty()) {
+    if (!IsPostgresConninfo(job_store)) {
+      return absl::InvalidArgumentError(
+          "job_store must be empty (SQLite under data_dir) or a postgresql:// URI");
+    }
+    if (ParseWorkerType(mode, &t)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "mode '", mode, "' keeps no job records; give job_store to the coordinator"));
+    }
   }
   if (max_upload_bytes <= 0) return absl::InvalidArgumentError("max_upload_bytes must be > 0");
   if (ingestion_concurrency < 1 || training_concurrency < 1 || appearance_concurrency < 1 ||

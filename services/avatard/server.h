@@ -22,6 +22,14 @@ struct ServerOptions {
   // Root of the filesystem object store and the SQLite job store (mode all/coordinator);
   // workers in distributed mode use it for the object store and scratch space.
   std::string data_dir;
+  // Job store of mode all/coordinator: empty keeps the embedded SQLite file
+  // <data_dir>/jobs.sqlite; a postgresql:// (or postgres://) URI uses the shared PostgreSQL
+  // store (common/jobstore/postgres_job_store.h) in schema job_store_schema, so a replacement
+  // coordinator on another host resumes the same jobs. One coordinator per schema at a time:
+  // each resumes every running job it finds when it starts. The password can come from
+  // PGPASSWORD or ~/.pgpass instead of the URI.
+  std::string job_store;
+  std::string job_store_schema = "avatar";
   // Coordinator only, distributed mode: worker addresses by type
   // ("ingestion" -> "host:port", ...). Types left out run in-process.
   std::map<std::string, std::string> worker_addresses;

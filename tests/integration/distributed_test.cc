@@ -3,7 +3,12 @@
 // through the coordinator's StorageService, authenticated by the internal token.
 #include <gtest/gtest.h>
 
+#include <libpq-fe.h>
+
+#include <filesystem>
+
 #include "absl/strings/str_cat.h"
+#include "common/jobstore/postgres_test_server.h"
 #include "tests/integration/test_server.h"
 
 namespace avatar::testing {
@@ -87,6 +92,67 @@ TEST(DistributedTest, UnreachableWorkerRetriesThenFailsUnavailable) {
             std::string::npos)
       << done->error_message();
   EXPECT_EQ(done->stages(0).attempts(), 3);
+}
+
+// Past one machine the coordinator keeps its jobs in PostgreSQL (a real server this test
+// starts): a job interrupted by a coordinator shutdown is resumed by the next coordinator
+// from the database, and no SQLite file is written.
+TEST(DistributedTest, CoordinatorOnPostgresResumesJobAfterRestart) {
+  absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
+  ASSERT_TRUE(pg.ok()) << pg.status();
+  ServerOptions options;
+  options.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
+  options.job_store_schema = "coordinator";
+  TestServer server(options);
+  std::string job_id;
+  {
+    auto client = server.NewClient();
+    auto video = client->Upload(LongClipPath());
+    ASSERT_TRUE(video.ok()) << video.status();
+    v1::MotionOptions mo;
+    mo.set_solver("landmarks");
+    auto job = client->TrackMotion(video->video_id(), "", mo);
+    ASSERT_TRUE(job.ok()) << job.status();
+    job_id = job->job_id();
+    PollJob(client.get(), job_id, [](const v1::Job& j) {
+      return j.stages(0).state() == v1::STAGE_RUNNING && j.stages(0).fraction_done() > 0.05;
+    });
+  }
+  server.Restart();  // shutdown mid-stage, then a new coordinator on the same database
+  auto client = server.NewClient();
+  v1::Job resumed = PollJob(client.get(), job_id, [](const v1::Job& j) {
+    return j.stages(0).state() == v1::STAGE_SUCCEEDED || j.state() == v1::FAILED;
+  });
+  EXPECT_EQ(resumed.stages(0).state(), v1::STAGE_SUCCEEDED) << resumed.DebugString();
+  EXPECT_EQ(resumed.stages(0).attempts(), 2);
+  ASSERT_TRUE(client->CancelJob(job_id).ok());
+  ASSERT_TRUE(client->Wait(job_id).ok());
+  EXPECT_FALSE(std::filesystem::exists(server.data_dir() + "/jobs.sqlite"));
+
+  // The records are the database's: the job and the video, in the configured schema.
+  PGconn* c = PQconnectdb((*pg)->conninfo().c_str());
+  PGresult* r = PQexec(c, absl::StrCat("SELECT kind, state FROM coordinator.records WHERE id = '",
+                                       job_id, "'").c_str());
+  ASSERT_EQ(PQresultStatus(r), PGRES_TUPLES_OK) << PQerrorMessage(c);
+  ASSERT_EQ(PQntuples(r), 1);
+  EXPECT_STREQ(PQgetvalue(r, 0, 0), "job");
+  EXPECT_STREQ(PQgetvalue(r, 0, 1), "CANCELLED");
+  PQclear(r);
+  PQfinish(c);
+}
+
+TEST(DistributedTest, JobStoreOptionIsChecked) {
+  ServerOptions o;
+  o.data_dir = "/tmp/unused";
+  o.job_store = "/var/lib/avatar/jobs.db";
+  EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+  o.job_store = "postgresql://avatar@db/avatar";
+  EXPECT_TRUE(o.Validate().ok()) << o.Validate();
+  o.mode = "ingestion";
+  o.internal_token = kInternalToken;
+  o.storage_address = "coordinator:50051";
+  EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(o.Validate().message().find("keeps no job records"), std::string::npos);
 }
 
 TEST(DistributedTest, DistributedModesRequireInternalToken) {

@@ -29,24 +29,6 @@ int StageIndex(const v1::Job& job, const std::string& name) {
   return -1;
 }
 
-// Polls until pred(job) holds or timeout; returns the last job seen.
-v1::Job PollJob(AvatarClient* client, const std::string& id,
-                const std::function<bool(const v1::Job&)>& pred, double timeout_s = 120) {
-  auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  v1::Job job;
-  while (std::chrono::steady_clock::now() < deadline) {
-    auto j = client->GetJob(id);
-    EXPECT_TRUE(j.ok()) << j.status();
-    if (!j.ok()) return job;
-    job = *j;
-    if (pred(job)) return job;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ADD_FAILURE() << "timed out waiting on job " << id << "; last state "
-                << v1::JobState_Name(job.state());
-  return job;
-}
-
 bool HasArtifact(const v1::Job& job, const std::string& name) {
   for (const auto& a : job.artifacts()) {
     if (a.name() == name) return true;

@@ -6,10 +6,12 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "common/util/ids.h"
@@ -90,6 +92,23 @@ std::vector<std::string> TestServer::ObjectKeys(const std::string& prefix) const
   }
   std::sort(keys.begin(), keys.end());
   return keys;
+}
+
+v1::Job PollJob(AvatarClient* client, const std::string& id,
+                const std::function<bool(const v1::Job&)>& pred, double timeout_s) {
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  v1::Job job;
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto j = client->GetJob(id);
+    EXPECT_TRUE(j.ok()) << j.status();
+    if (!j.ok()) return job;
+    job = *j;
+    if (pred(job)) return job;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ADD_FAILURE() << "timed out waiting on job " << id << "; last state "
+                << v1::JobState_Name(job.state());
+  return job;
 }
 
 int PickUnusedPort() {

@@ -3,6 +3,7 @@
 #ifndef AVATAR_TESTS_INTEGRATION_TEST_SERVER_H_
 #define AVATAR_TESTS_INTEGRATION_TEST_SERVER_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -64,6 +65,11 @@ class TestServer {
   std::string data_dir_;
   std::unique_ptr<AvatarServer> server_;
 };
+
+// Polls GetJob until pred(job) holds or timeout_s passes (a test failure); returns the last
+// job seen.
+v1::Job PollJob(AvatarClient* client, const std::string& id,
+                const std::function<bool(const v1::Job&)>& pred, double timeout_s = 120);
 
 // A loopback TCP port that was free a moment ago.
 int PickUnusedPort();
