@@ -31,6 +31,7 @@ set(AVATAR_SKIP_DIRS "" CACHE STRING "Library folders to leave out (development 
 add_subdirectory(proto)
 foreach(dir
     common/util
+    common/postgres
     common/objstore
     common/jobstore
     common/media

@@ -3,14 +3,8 @@
 avatar_library(avatar_jobstore
   SRCS job_store_util.cc memory_job_store.cc sqlite_util.cc sqlite_job_store.cc
        postgres_job_store.cc
-  DEPS avatar_util SQLite::SQLite3 PostgreSQL::PostgreSQL absl::status absl::statusor
+  DEPS avatar_util avatar_postgres SQLite::SQLite3 absl::status absl::statusor
        absl::strings absl::str_format absl::synchronization absl::time)
-
-# A real PostgreSQL server for tests and the benchmark (initdb + postgres on a free loopback
-# port, in a temporary directory).
-avatar_library(avatar_postgres_test_server
-  SRCS postgres_test_server.cc
-  DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings)
 
 if(AVATAR_BUILD_TESTS)
   # Test-only library: backends (memory, SQLite, PostgreSQL) register it from tests.

@@ -14,7 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "benchmark/benchmark.h"
 #include "common/jobstore/postgres_job_store.h"
-#include "common/jobstore/postgres_test_server.h"
+#include "common/postgres/postgres_test_server.h"
 #include "common/jobstore/sqlite_job_store.h"
 
 namespace avatar {

@@ -14,7 +14,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/jobstore/job_store_conformance.h"
-#include "common/jobstore/postgres_test_server.h"
+#include "common/postgres/postgres_test_server.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -211,7 +211,7 @@ TEST(PostgresJobStoreTest, UnreachableServerIsUnavailableAndNamesIt) {
 
 TEST(PostgresJobStoreTest, BadOptionsAreInvalidArgument) {
   PostgresJobStoreOptions o;
-  EXPECT_THAT(o.Validate().message(), HasSubstr("conninfo is empty"));
+  EXPECT_THAT(o.Validate().message(), HasSubstr("job store connection string is empty"));
   o.conninfo = "host=db port";
   EXPECT_THAT(o.Validate().message(), HasSubstr("does not parse"));
   o.conninfo = "postgresql://avatar@db/avatar";

@@ -8,7 +8,7 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
-#include "common/jobstore/postgres_test_server.h"
+#include "common/postgres/postgres_test_server.h"
 #include "tests/integration/test_server.h"
 
 namespace avatar::testing {

@@ -3,8 +3,8 @@
 // removed when the object is destroyed. Run as root it runs the server as the `postgres`
 // user (PostgreSQL refuses root). The binaries come from $AVATAR_PG_BINDIR or Debian's
 // /usr/lib/postgresql/<version>/bin (the `postgresql` package that scripts/setup installs).
-#ifndef AVATAR_COMMON_JOBSTORE_POSTGRES_TEST_SERVER_H_
-#define AVATAR_COMMON_JOBSTORE_POSTGRES_TEST_SERVER_H_
+#ifndef AVATAR_COMMON_POSTGRES_POSTGRES_TEST_SERVER_H_
+#define AVATAR_COMMON_POSTGRES_POSTGRES_TEST_SERVER_H_
 
 #include <sys/types.h>
 
@@ -45,4 +45,4 @@ class PostgresTestServer {
 
 }  // namespace avatar
 
-#endif  // AVATAR_COMMON_JOBSTORE_POSTGRES_TEST_SERVER_H_
+#endif  // AVATAR_COMMON_POSTGRES_POSTGRES_TEST_SERVER_H_

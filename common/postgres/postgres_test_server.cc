@@ -1,4 +1,4 @@
-#include "common/jobstore/postgres_test_server.h"
+#include "common/postgres/postgres_test_server.h"
 
 #include <fcntl.h>
 #include <grp.h>

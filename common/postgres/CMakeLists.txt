@@ -1,0 +1,11 @@
+# libpq plumbing shared by the PostgreSQL backends (common/jobstore, common/objstore's
+# catalog): connection pool, prepared statements, versioned schema, status mapping; and a real
+# PostgreSQL server for tests and benchmarks.
+avatar_library(avatar_postgres
+  SRCS pg_pool.cc
+  DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings
+       absl::synchronization)
+
+avatar_library(avatar_postgres_test_server
+  SRCS postgres_test_server.cc
+  DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings)
