@@ -32,6 +32,7 @@ add_subdirectory(proto)
 foreach(dir
     common/util
     common/postgres
+    common/s3
     common/objstore
     common/jobstore
     common/media

@@ -3,7 +3,8 @@
 #   absl::*            Abseil 20220623
 #   protobuf::libprotobuf, gRPC::grpc++, gRPC::grpc++_reflection
 #   OpenCV: ${OpenCV_LIBS} (core imgproc imgcodecs videoio calib3d)
-#   Eigen3::Eigen, SQLite::SQLite3, PostgreSQL::PostgreSQL (libpq), OpenSSL::Crypto,
+#   Eigen3::Eigen, SQLite::SQLite3, PostgreSQL::PostgreSQL (libpq), CURL::libcurl,
+#   OpenSSL::Crypto,
 #   Threads::Threads
 #   OpenImageIO::OpenImageIO, dlib::dlib, TinyGLTF::TinyGLTF, nlohmann_json::nlohmann_json
 #   avatar_torch (interface target wrapping ${TORCH_LIBRARIES})
@@ -15,6 +16,7 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(PostgreSQL REQUIRED)
+find_package(CURL REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d)
 find_package(OpenImageIO CONFIG REQUIRED)

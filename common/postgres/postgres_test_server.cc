@@ -1,27 +1,21 @@
 #include "common/postgres/postgres_test_server.h"
 
-#include <fcntl.h>
-#include <grp.h>
 #include <libpq-fe.h>
-#include <netinet/in.h>
-#include <pwd.h>
 #include <signal.h>
 #include <stdlib.h>
-#include <sys/socket.h>
+#include <pwd.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <thread>
 #include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "common/util/status_macros.h"
+#include "common/util/subprocess.h"
 
 namespace avatar {
 namespace {
@@ -52,76 +46,6 @@ absl::StatusOr<std::string> FindBindir() {
   return dir;
 }
 
-absl::StatusOr<int> FreeLoopbackPort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  if (fd < 0) return absl::InternalError("socket() failed");
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof(addr);
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
-    ::close(fd);
-    return absl::InternalError("cannot bind a loopback port");
-  }
-  ::close(fd);
-  return ntohs(addr.sin_port);
-}
-
-std::string Tail(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string s = ss.str();
-  return s.size() > 2000 ? s.substr(s.size() - 2000) : s;
-}
-
-// fork + exec argv as `user` (empty: this user), stdout/stderr appended to log.
-absl::StatusOr<pid_t> Spawn(const std::vector<std::string>& argv, const std::string& user,
-                            const std::string& log) {
-  uid_t uid = 0;
-  gid_t gid = 0;
-  if (!user.empty()) {
-    const passwd* pw = ::getpwnam(user.c_str());
-    if (pw == nullptr) return absl::FailedPreconditionError(absl::StrCat("no user ", user));
-    uid = pw->pw_uid;
-    gid = pw->pw_gid;
-  }
-  const int out = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (out < 0) return absl::InternalError(absl::StrCat("cannot open ", log));
-  std::vector<char*> args;
-  for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-  args.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(out);
-    return absl::InternalError("fork failed");
-  }
-  if (pid == 0) {
-    ::dup2(out, STDOUT_FILENO);
-    ::dup2(out, STDERR_FILENO);
-    if (!user.empty() &&
-        (::setgroups(0, nullptr) != 0 || ::setgid(gid) != 0 || ::setuid(uid) != 0)) {
-      ::_exit(126);
-    }
-    ::execv(args[0], args.data());
-    ::_exit(127);
-  }
-  ::close(out);
-  return pid;
-}
-
-absl::Status RunToCompletion(const std::vector<std::string>& argv, const std::string& user,
-                             const std::string& log) {
-  ASSIGN_OR_RETURN(pid_t pid, Spawn(argv, user, log));
-  int status = 0;
-  if (::waitpid(pid, &status, 0) != pid || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    return absl::InternalError(absl::StrCat(argv[0], " failed (status ", status, "): ",
-                                            Tail(log)));
-  }
-  return absl::OkStatus();
-}
-
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<PostgresTestServer>> PostgresTestServer::Start() {
@@ -147,7 +71,7 @@ absl::StatusOr<std::unique_ptr<PostgresTestServer>> PostgresTestServer::Start() 
       return absl::InternalError("cannot chown the test server's data directory");
     }
   }
-  RETURN_IF_ERROR(RunToCompletion({s->bindir_ + "/initdb", "-D", s->data_dir_, "-U", "avatar",
+  RETURN_IF_ERROR(RunProcess({s->bindir_ + "/initdb", "-D", s->data_dir_, "-U", "avatar",
                                    "-A", "trust", "-E", "UTF8", "--locale=C", "--no-sync"},
                                   s->run_as_, log));
   ASSIGN_OR_RETURN(s->port_, FreeLoopbackPort());
@@ -157,7 +81,7 @@ absl::StatusOr<std::unique_ptr<PostgresTestServer>> PostgresTestServer::Start() 
 
 absl::Status PostgresTestServer::Launch() {
   const std::string log = root_ + "/server.log";
-  ASSIGN_OR_RETURN(pid_, Spawn({bindir_ + "/postgres", "-D", data_dir_, "-p",
+  ASSIGN_OR_RETURN(pid_, SpawnProcess({bindir_ + "/postgres", "-D", data_dir_, "-p",
                                 absl::StrCat(port_), "-c", "listen_addresses=127.0.0.1", "-c",
                                 "unix_socket_directories=", "-c", "fsync=off", "-c",
                                 "synchronous_commit=off", "-c", "full_page_writes=off"},
@@ -165,15 +89,14 @@ absl::Status PostgresTestServer::Launch() {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   while (std::chrono::steady_clock::now() < deadline) {
     if (PQping(conninfo().c_str()) == PQPING_OK) return absl::OkStatus();
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+    if (!ProcessRunning(pid_)) {
       pid_ = -1;
-      return absl::InternalError(absl::StrCat("postgres exited at start: ", Tail(log)));
+      return absl::InternalError(absl::StrCat("postgres exited at start: ", FileTail(log)));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   return absl::DeadlineExceededError(
-      absl::StrCat("postgres did not accept connections within 60 s: ", Tail(log)));
+      absl::StrCat("postgres did not accept connections within 60 s: ", FileTail(log)));
 }
 
 std::string PostgresTestServer::conninfo() const {
@@ -181,20 +104,10 @@ std::string PostgresTestServer::conninfo() const {
 }
 
 absl::Status PostgresTestServer::Stop() {
-  if (pid_ <= 0) return absl::OkStatus();
-  ::kill(pid_, SIGINT);  // fast shutdown: active connections are cut
-  int status = 0;
-  for (int i = 0; i < 600; ++i) {
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-      pid_ = -1;
-      return absl::OkStatus();
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  ::kill(pid_, SIGKILL);
-  ::waitpid(pid_, &status, 0);
+  // SIGINT is PostgreSQL's fast shutdown: active connections are cut.
+  absl::Status s = StopProcess(pid_, SIGINT, 30);
   pid_ = -1;
-  return absl::DeadlineExceededError("postgres did not stop within 30 s; killed");
+  return s;
 }
 
 absl::Status PostgresTestServer::Restart() {

@@ -1,5 +1,5 @@
 avatar_library(avatar_util
-  SRCS status_macros.cc sha256.cc ids.cc allocator.cc
+  SRCS status_macros.cc sha256.cc ids.cc allocator.cc subprocess.cc
   DEPS absl::status absl::statusor absl::strings absl::str_format absl::synchronization
        OpenSSL::Crypto)
 

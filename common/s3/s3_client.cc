@@ -1,0 +1,387 @@
+#include "common/s3/s3_client.h"
+
+#include <curl/curl.h>
+#include <openssl/hmac.h>
+#include <openssl/sha.h>
+#include <time.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <cstdlib>
+#include <mutex>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "common/util/status_macros.h"
+
+namespace avatar::s3 {
+namespace {
+
+constexpr char kEmptySha256[] =
+    "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855";
+
+std::string Hex(const unsigned char* d, size_t n) {
+  static const char* kDigits = "0123456789abcdef";
+  std::string out(2 * n, '0');
+  for (size_t i = 0; i < n; ++i) {
+    out[2 * i] = kDigits[d[i] >> 4];
+    out[2 * i + 1] = kDigits[d[i] & 15];
+  }
+  return out;
+}
+
+// host[:port] of an endpoint ("http://127.0.0.1:4568" -> "127.0.0.1:4568").
+std::string HostOf(const std::string& endpoint) {
+  absl::string_view e = endpoint;
+  if (!absl::ConsumePrefix(&e, "https://")) absl::ConsumePrefix(&e, "http://");
+  return std::string(e.substr(0, e.find('/')));
+}
+
+// Text between <tag> and </tag> in an S3 error body, or "".
+std::string XmlField(const std::string& xml, absl::string_view tag) {
+  const std::string open = absl::StrCat("<", tag, ">"), close = absl::StrCat("</", tag, ">");
+  const size_t a = xml.find(open);
+  if (a == std::string::npos) return "";
+  const size_t b = xml.find(close, a);
+  if (b == std::string::npos) return "";
+  return xml.substr(a + open.size(), b - a - open.size());
+}
+
+struct Body {
+  absl::string_view data;  // memory source, or
+  FILE* file = nullptr;    // a file source
+  int64_t size = 0;
+  int64_t sent = 0;
+};
+
+size_t ReadBody(char* out, size_t size, size_t n, void* user) {
+  Body* b = static_cast<Body*>(user);
+  const size_t want = size * n;
+  if (b->file != nullptr) return std::fread(out, 1, want, b->file);
+  const size_t left = static_cast<size_t>(b->size - b->sent);
+  const size_t k = std::min(want, left);
+  std::memcpy(out, b->data.data() + b->sent, k);
+  b->sent += static_cast<int64_t>(k);
+  return k;
+}
+
+size_t WriteBody(char* in, size_t size, size_t n, void* user) {
+  static_cast<std::string*>(user)->append(in, size * n);
+  return size * n;
+}
+
+std::string AmzDate(absl::Time now) {
+  const time_t t = absl::ToTimeT(now);
+  tm utc;
+  gmtime_r(&t, &utc);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y%m%dT%H%M%SZ", &utc);
+  return buf;
+}
+
+}  // namespace
+
+std::string Sha256Hex(absl::string_view data) {
+  unsigned char d[SHA256_DIGEST_LENGTH];
+  SHA256(reinterpret_cast<const unsigned char*>(data.data()), data.size(), d);
+  return Hex(d, sizeof(d));
+}
+
+std::string HmacSha256(absl::string_view key, absl::string_view data) {
+  unsigned char d[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  HMAC(EVP_sha256(), key.data(), static_cast<int>(key.size()),
+       reinterpret_cast<const unsigned char*>(data.data()), data.size(), d, &n);
+  return std::string(reinterpret_cast<char*>(d), n);
+}
+
+std::string UriEncodePath(absl::string_view path) {
+  std::string out;
+  for (unsigned char c : path) {
+    if ((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
+        c == '-' || c == '.' || c == '_' || c == '~' || c == '/') {
+      out.push_back(static_cast<char>(c));
+    } else {
+      absl::StrAppend(&out, "%", absl::string_view(&"0123456789ABCDEF"[c >> 4], 1),
+                      absl::string_view(&"0123456789ABCDEF"[c & 15], 1));
+    }
+  }
+  return out;
+}
+
+std::string SigV4Authorization(const SigV4Request& r) {
+  const std::string day = r.amz_date.substr(0, 8);
+  std::string canonical_headers = absl::StrCat("host:", r.host, "\n");
+  std::string signed_headers = "host";
+  if (!r.range.empty()) {
+    absl::StrAppend(&canonical_headers, "range:", r.range, "\n");
+    absl::StrAppend(&signed_headers, ";range");
+  }
+  absl::StrAppend(&canonical_headers, "x-amz-content-sha256:", r.payload_sha256, "\n",
+                  "x-amz-date:", r.amz_date, "\n");
+  absl::StrAppend(&signed_headers, ";x-amz-content-sha256;x-amz-date");
+  // Method, path, query (none), headers, signed header names, payload digest.
+  const std::string canonical = absl::StrCat(r.method, "\n", r.encoded_path, "\n\n",
+                                             canonical_headers, "\n", signed_headers, "\n",
+                                             r.payload_sha256);
+  const std::string scope = absl::StrCat(day, "/", r.region, "/s3/aws4_request");
+  const std::string to_sign =
+      absl::StrCat("AWS4-HMAC-SHA256\n", r.amz_date, "\n", scope, "\n", Sha256Hex(canonical));
+  std::string key = HmacSha256(absl::StrCat("AWS4", r.secret_access_key), day);
+  key = HmacSha256(key, r.region);
+  key = HmacSha256(key, "s3");
+  key = HmacSha256(key, "aws4_request");
+  const std::string signature = HmacSha256(key, to_sign);
+  return absl::StrCat(
+      "AWS4-HMAC-SHA256 Credential=", r.access_key_id, "/", scope,
+      ", SignedHeaders=", signed_headers, ", Signature=",
+      Hex(reinterpret_cast<const unsigned char*>(signature.data()), signature.size()));
+}
+
+absl::Status S3ClientOptions::Validate() const {
+  if (!absl::StartsWith(endpoint, "http://") && !absl::StartsWith(endpoint, "https://")) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "S3 endpoint \"", endpoint, "\" must start with http:// or https://"));
+  }
+  if (HostOf(endpoint).empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("S3 endpoint \"", endpoint, "\" has no host"));
+  }
+  // Bucket names: 3-63 lowercase letters, digits, '-' and '.'.
+  bool ok = bucket.size() >= 3 && bucket.size() <= 63;
+  for (char c : bucket) ok &= (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-' || c == '.';
+  if (!ok) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "S3 bucket \"", bucket, "\" must be 3-63 lowercase letters, digits, '-' or '.'"));
+  }
+  if (region.empty()) return absl::InvalidArgumentError("S3 region is empty");
+  if (connect_timeout_s < 1 || request_timeout_s < 1) {
+    return absl::InvalidArgumentError("S3 timeouts must be >= 1 s");
+  }
+  return absl::OkStatus();
+}
+
+struct S3Client::Handles {
+  absl::Mutex mu;
+  std::vector<CURL*> idle ABSL_GUARDED_BY(mu);
+  ~Handles() {
+    absl::MutexLock lock(&mu);
+    for (CURL* h : idle) curl_easy_cleanup(h);
+  }
+  CURL* Take() {
+    {
+      absl::MutexLock lock(&mu);
+      if (!idle.empty()) {
+        CURL* h = idle.back();
+        idle.pop_back();
+        curl_easy_reset(h);  // keeps the connection cache
+        return h;
+      }
+    }
+    return curl_easy_init();
+  }
+  void Give(CURL* h) {
+    absl::MutexLock lock(&mu);
+    idle.push_back(h);
+  }
+};
+
+S3Client::S3Client(S3ClientOptions options)
+    : options_(std::move(options)), handles_(std::make_unique<Handles>()) {}
+S3Client::~S3Client() = default;
+
+absl::StatusOr<std::unique_ptr<S3Client>> S3Client::Create(const S3ClientOptions& options) {
+  RETURN_IF_ERROR(options.Validate());
+  S3ClientOptions o = options;
+  if (o.access_key_id.empty()) {
+    if (const char* v = std::getenv("AWS_ACCESS_KEY_ID")) o.access_key_id = v;
+  }
+  if (o.secret_access_key.empty()) {
+    if (const char* v = std::getenv("AWS_SECRET_ACCESS_KEY")) o.secret_access_key = v;
+  }
+  if (o.access_key_id.empty() || o.secret_access_key.empty()) {
+    return absl::InvalidArgumentError(
+        "S3 credentials missing: set the access key id and secret (or AWS_ACCESS_KEY_ID and "
+        "AWS_SECRET_ACCESS_KEY)");
+  }
+  static std::once_flag once;
+  std::call_once(once, [] { curl_global_init(CURL_GLOBAL_DEFAULT); });
+  return std::unique_ptr<S3Client>(new S3Client(std::move(o)));
+}
+
+struct S3Client::Call {
+  std::string method;
+  std::string path;  // "/bucket/key", not yet encoded
+  std::string payload_sha256 = kEmptySha256;
+  Body* body = nullptr;
+  std::string range;  // "bytes=a-b" or ""
+};
+
+namespace {
+
+// The request's status: curl failures are UNAVAILABLE (or DEADLINE_EXCEEDED), HTTP errors
+// are mapped from S3's status and error code.
+absl::Status HttpStatus(long http, const std::string& body, absl::string_view what) {
+  if (http >= 200 && http < 300) return absl::OkStatus();
+  const std::string code = XmlField(body, "Code");
+  const std::string message =
+      absl::StrCat(what, ": HTTP ", http, code.empty() ? "" : " ", code,
+                   XmlField(body, "Message").empty() ? "" : ": ", XmlField(body, "Message"));
+  switch (http) {
+    case 400: return absl::InvalidArgumentError(message);
+    case 401:
+    case 403: return absl::PermissionDeniedError(message);
+    case 404: return absl::NotFoundError(message);
+    case 409: return absl::FailedPreconditionError(message);
+    case 412: return absl::FailedPreconditionError(message);
+    case 416: return absl::OutOfRangeError(message);
+    case 429:
+    case 500:
+    case 502:
+    case 503:
+    case 504: return absl::UnavailableError(message);
+    default: return absl::InternalError(message);
+  }
+}
+
+}  // namespace
+
+namespace {
+
+// One signed request; fills *response_body.
+absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& call,
+                     std::string* response_body, absl::string_view what) {
+  const std::string host = HostOf(o.endpoint);
+  const std::string date = AmzDate(absl::Now());
+  const std::string encoded = UriEncodePath(call.path);
+  const std::string auth = absl::StrCat(
+      "Authorization: ",
+      SigV4Authorization({call.method, host, encoded, call.range, call.payload_sha256, date,
+                          o.region, o.access_key_id, o.secret_access_key}));
+
+  curl_slist* headers = nullptr;
+  headers = curl_slist_append(headers, absl::StrCat("Host: ", host).c_str());
+  headers = curl_slist_append(headers, absl::StrCat("x-amz-date: ", date).c_str());
+  headers = curl_slist_append(headers,
+                              absl::StrCat("x-amz-content-sha256: ", call.payload_sha256).c_str());
+  headers = curl_slist_append(headers, auth.c_str());
+  headers = curl_slist_append(headers, "Expect:");
+  if (!call.range.empty()) {
+    headers = curl_slist_append(headers, absl::StrCat("Range: ", call.range).c_str());
+  }
+  const std::string url = absl::StrCat(o.endpoint, encoded);
+  curl_easy_setopt(h, CURLOPT_URL, url.c_str());
+  curl_easy_setopt(h, CURLOPT_HTTPHEADER, headers);
+  curl_easy_setopt(h, CURLOPT_CONNECTTIMEOUT, static_cast<long>(o.connect_timeout_s));
+  curl_easy_setopt(h, CURLOPT_TIMEOUT, static_cast<long>(o.request_timeout_s));
+  curl_easy_setopt(h, CURLOPT_NOSIGNAL, 1L);
+  curl_easy_setopt(h, CURLOPT_WRITEFUNCTION, WriteBody);
+  curl_easy_setopt(h, CURLOPT_WRITEDATA, response_body);
+  if (call.method == "PUT") {
+    curl_easy_setopt(h, CURLOPT_UPLOAD, 1L);
+    curl_easy_setopt(h, CURLOPT_READFUNCTION, ReadBody);
+    curl_easy_setopt(h, CURLOPT_READDATA, call.body);
+    curl_easy_setopt(h, CURLOPT_INFILESIZE_LARGE,
+                     static_cast<curl_off_t>(call.body ? call.body->size : 0));
+  } else if (call.method == "DELETE") {
+    curl_easy_setopt(h, CURLOPT_CUSTOMREQUEST, "DELETE");
+  }
+  char error[CURL_ERROR_SIZE] = {0};
+  curl_easy_setopt(h, CURLOPT_ERRORBUFFER, error);
+  const CURLcode rc = curl_easy_perform(h);
+  curl_slist_free_all(headers);
+  if (rc != CURLE_OK) {
+    const std::string message = absl::StrCat(what, ": S3 at ", o.endpoint, ": ",
+                                             error[0] ? error : curl_easy_strerror(rc));
+    if (rc == CURLE_OPERATION_TIMEDOUT) return absl::DeadlineExceededError(message);
+    return absl::UnavailableError(message);
+  }
+  long http = 0;
+  curl_easy_getinfo(h, CURLINFO_RESPONSE_CODE, &http);
+  return HttpStatus(http, *response_body, what);
+}
+
+}  // namespace
+
+absl::Status S3Client::Run(const Call& call, std::string* response_body,
+                           absl::string_view what) {
+  CURL* h = handles_->Take();
+  if (h == nullptr) return absl::ResourceExhaustedError("curl_easy_init failed");
+  absl::Status s = Perform(options_, h, call, response_body, what);
+  handles_->Give(h);
+  return s;
+}
+
+absl::Status S3Client::Put(absl::string_view key, absl::string_view data,
+                           absl::string_view sha256_hex) {
+  Body body;
+  body.data = data;
+  body.size = static_cast<int64_t>(data.size());
+  Call call{"PUT", absl::StrCat("/", options_.bucket, "/", key), std::string(sha256_hex), &body};
+  std::string response;
+  absl::Status s = Run(call, &response, absl::StrCat("putting ", key));
+  return s;
+}
+
+absl::Status S3Client::PutFile(absl::string_view key, const std::string& path, int64_t size,
+                               absl::string_view sha256_hex) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return absl::InternalError(absl::StrCat("cannot open ", path));
+  Body body;
+  body.file = f;
+  body.size = size;
+  Call call{"PUT", absl::StrCat("/", options_.bucket, "/", key), std::string(sha256_hex), &body};
+  std::string response;
+  absl::Status s = Run(call, &response, absl::StrCat("putting ", key));
+  std::fclose(f);
+  return s;
+}
+
+absl::StatusOr<std::string> S3Client::Get(absl::string_view key, int64_t offset,
+                                          int64_t length) {
+  if (length == 0) return std::string();
+  Call call{"GET", absl::StrCat("/", options_.bucket, "/", key)};
+  if (offset > 0 || length > 0) {
+    call.range = length > 0 ? absl::StrCat("bytes=", offset, "-", offset + length - 1)
+                            : absl::StrCat("bytes=", offset, "-");
+  }
+  std::string body;
+  absl::Status s = Run(call, &body, absl::StrCat("getting ", key));
+  if (!s.ok()) return s;
+  return body;
+}
+
+absl::Status S3Client::Delete(absl::string_view key) {
+  Call call{"DELETE", absl::StrCat("/", options_.bucket, "/", key)};
+  std::string response;
+  absl::Status s = Run(call, &response, absl::StrCat("deleting ", key));
+  if (absl::IsNotFound(s)) return absl::OkStatus();
+  return s;
+}
+
+absl::Status S3Client::CreateBucket() {
+  // us-east-1 takes no body; other regions name themselves.
+  const std::string config =
+      options_.region == "us-east-1"
+          ? ""
+          : absl::StrCat("<CreateBucketConfiguration><LocationConstraint>", options_.region,
+                         "</LocationConstraint></CreateBucketConfiguration>");
+  Body body;
+  body.data = config;
+  body.size = static_cast<int64_t>(config.size());
+  Call call{"PUT", absl::StrCat("/", options_.bucket), Sha256Hex(config), &body};
+  std::string response;
+  absl::Status s = Run(call, &response, absl::StrCat("creating bucket ", options_.bucket));
+  if (!s.ok() && (absl::StrContains(s.message(), "BucketAlreadyOwnedByYou") ||
+                  absl::StrContains(s.message(), "BucketAlreadyExists"))) {
+    return absl::OkStatus();
+  }
+  return s;
+}
+
+}  // namespace avatar::s3

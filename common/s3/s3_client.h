@@ -1,0 +1,90 @@
+// A small S3 REST client (libcurl, AWS Signature Version 4, path-style URLs) for the calls
+// the object store needs: put an object from memory or a file, ranged get, delete, and
+// bucket creation for tests and first deployments. Works against AWS S3 and S3-compatible
+// servers (MinIO, Ceph RGW, s3rver in our tests).
+#ifndef AVATAR_COMMON_S3_S3_CLIENT_H_
+#define AVATAR_COMMON_S3_S3_CLIENT_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+
+namespace avatar::s3 {
+
+struct S3ClientOptions {
+  // Scheme, host and port: "https://s3.eu-west-1.amazonaws.com", "http://minio:9000".
+  std::string endpoint;
+  std::string region = "us-east-1";
+  std::string bucket;
+  // Credentials; empty takes $AWS_ACCESS_KEY_ID / $AWS_SECRET_ACCESS_KEY.
+  std::string access_key_id;
+  std::string secret_access_key;
+  int connect_timeout_s = 10;
+  // Whole-request bound; large bodies need it generous (2 GiB at 50 MB/s is ~40 s).
+  int request_timeout_s = 600;
+
+  absl::Status Validate() const;
+};
+
+class S3Client {
+ public:
+  // INVALID_ARGUMENT for bad options or missing credentials.
+  static absl::StatusOr<std::unique_ptr<S3Client>> Create(const S3ClientOptions& options);
+  ~S3Client();
+
+  // PUT of the bytes; sha256_hex is the body's digest (signed, so the server rejects a body
+  // that arrives changed).
+  absl::Status Put(absl::string_view key, absl::string_view data, absl::string_view sha256_hex);
+  absl::Status PutFile(absl::string_view key, const std::string& path, int64_t size,
+                       absl::string_view sha256_hex);
+  // Bytes [offset, offset + length) (length < 0: to the end). NOT_FOUND if missing.
+  absl::StatusOr<std::string> Get(absl::string_view key, int64_t offset = 0,
+                                  int64_t length = -1);
+  // OK whether or not the object existed (S3's DELETE is idempotent).
+  absl::Status Delete(absl::string_view key);
+  // Creates the bucket; OK if it exists (S3 says BucketAlreadyExists for another account's
+  // bucket too: the first write to it then fails with PERMISSION_DENIED).
+  absl::Status CreateBucket();
+
+  const S3ClientOptions& options() const { return options_; }
+
+  struct Call;  // one request (defined in the .cc)
+
+ private:
+  struct Handles;
+  explicit S3Client(S3ClientOptions options);
+  // Signs and sends one request on a pooled handle; fills *response_body.
+  absl::Status Run(const Call& call, std::string* response_body, absl::string_view what);
+  S3ClientOptions options_;
+  std::unique_ptr<Handles> handles_;  // pooled curl handles (connection reuse)
+};
+
+// What SigV4 signs for one request (the service is "s3"; headers signed: host, range when
+// set, x-amz-content-sha256, x-amz-date).
+struct SigV4Request {
+  std::string method;
+  std::string host;          // as sent in the Host header
+  std::string encoded_path;  // UriEncodePath("/bucket/key")
+  std::string range;         // Range header value or ""
+  std::string payload_sha256;
+  std::string amz_date;      // YYYYMMDDTHHMMSSZ
+  std::string region;
+  std::string access_key_id;
+  std::string secret_access_key;
+};
+// The Authorization header's value.
+std::string SigV4Authorization(const SigV4Request& r);
+
+// SigV4 pieces, exposed for tests: lowercase hex SHA-256 / HMAC-SHA256 (raw bytes out), the
+// S3 URI encoding of a path (each byte outside A-Za-z0-9-._~ and '/' as %XX).
+std::string Sha256Hex(absl::string_view data);
+std::string HmacSha256(absl::string_view key, absl::string_view data);
+std::string UriEncodePath(absl::string_view path);
+
+}  // namespace avatar::s3
+
+#endif  // AVATAR_COMMON_S3_S3_CLIENT_H_
