@@ -445,18 +445,9 @@ class FsObjectStore : public ObjectStore {
   absl::StatusOr<std::unique_ptr<ObjectReader>> NewReader(absl::string_view key,
                                                           ByteRange range) override {
     RETURN_IF_ERROR(ValidateFsKey(key));
-    if (range.offset < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("byte range offset ", range.offset, " is negative"));
-    }
+    RETURN_IF_ERROR(ValidateByteRange(range));
     ASSIGN_OR_RETURN(Opened opened, state_->Open(key));
-    const int64_t size = opened.info.size;
-    if (range.offset > size) {
-      return absl::OutOfRangeError(absl::StrCat("byte range offset ", range.offset,
-                                                " is past the end of object \"", key,
-                                                "\" (size ", size, ")"));
-    }
-    const int64_t end = range.length < 0 ? size : std::min(size, range.offset + range.length);
+    ASSIGN_OR_RETURN(const int64_t end, ByteRangeEnd(key, range, opened.info.size));
     return std::unique_ptr<ObjectReader>(
         new FsReader(std::move(opened), range.offset, end, state_->DataPath(key)));
   }

@@ -117,10 +117,7 @@ class MemoryObjectStore : public ObjectStore {
   absl::StatusOr<std::unique_ptr<ObjectReader>> NewReader(absl::string_view key,
                                                           ByteRange range) override {
     RETURN_IF_ERROR(ValidateKey(key));
-    if (range.offset < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("byte range offset ", range.offset, " is negative"));
-    }
+    RETURN_IF_ERROR(ValidateByteRange(range));
     MemObject object;
     {
       absl::MutexLock lock(&state_->mu);
@@ -128,14 +125,7 @@ class MemoryObjectStore : public ObjectStore {
       if (it == state_->objects.end()) return NotFound(key);
       object = it->second;
     }
-    const int64_t size = object.info.size;
-    if (range.offset > size) {
-      return absl::OutOfRangeError(absl::StrCat("byte range offset ", range.offset,
-                                                " is past the end of object \"", key,
-                                                "\" (size ", size, ")"));
-    }
-    const int64_t end =
-        range.length < 0 ? size : std::min(size, range.offset + range.length);
+    ASSIGN_OR_RETURN(const int64_t end, ByteRangeEnd(key, range, object.info.size));
     return std::unique_ptr<ObjectReader>(
         new MemReader(std::move(object.data), std::move(object.info), range.offset, end));
   }

@@ -1,6 +1,8 @@
 // ValidateKey and the ObjectStore conveniences (Put/Get/DeletePrefix) shared by every backend.
 #include "common/objstore/object_store.h"
 
+#include <algorithm>
+
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -94,6 +96,24 @@ absl::Status ValidateKey(absl::string_view key) {
     start = end + 1;
   }
   return absl::OkStatus();
+}
+
+absl::Status ValidateByteRange(const ByteRange& range) {
+  if (range.offset < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("byte range offset ", range.offset, " is negative"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int64_t> ByteRangeEnd(absl::string_view key, const ByteRange& range,
+                                     int64_t size) {
+  if (range.offset > size) {
+    return absl::OutOfRangeError(absl::StrCat("byte range offset ", range.offset,
+                                              " is past the end of object \"", key,
+                                              "\" (size ", size, ")"));
+  }
+  return range.length < 0 ? size : std::min(size, range.offset + range.length);
 }
 
 absl::Status ValidateListArgs(absl::string_view prefix, int page_size) {

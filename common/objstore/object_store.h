@@ -100,6 +100,13 @@ absl::Status ValidateKey(absl::string_view key);
 absl::Status CheckGenerationMatch(absl::string_view key, int64_t current_generation,
                                   const WriteOptions& options);
 
+// NewReader's range checks, shared so every backend answers alike: INVALID_ARGUMENT for a
+// negative offset; for an object of `size` bytes, OUT_OF_RANGE if the offset is past its
+// end, else the range's end clipped to the object.
+absl::Status ValidateByteRange(const ByteRange& range);
+absl::StatusOr<int64_t> ByteRangeEnd(absl::string_view key, const ByteRange& range,
+                                     int64_t size);
+
 // Checks List() arguments the same way in every backend: `prefix` is empty or at most 1024
 // bytes of key characters and '/'; page_size > 0. INVALID_ARGUMENT with the reason otherwise.
 absl::Status ValidateListArgs(absl::string_view prefix, int page_size);

@@ -29,8 +29,7 @@ constexpr int64_t kSchemaLockKey = 0x61766174'6a6f6273;  // "avatjobs"
 
 absl::Status EnsureSchema(PGconn* c, const PoolOptions& o, const SchemaSpec& spec) {
   const std::string& schema = o.schema;
-  RETURN_IF_ERROR(ExecSimple(c, "BEGIN", "starting the schema transaction"));
-  auto body = [&]() -> absl::Status {
+  return InTransaction(c, [&]() -> absl::Status {
     RETURN_IF_ERROR(ExecSimple(c, absl::StrCat("SELECT pg_advisory_xact_lock(", kSchemaLockKey,
                                                ")"),
                                "locking the schema"));
@@ -57,12 +56,7 @@ absl::Status EnsureSchema(PGconn* c, const PoolOptions& o, const SchemaSpec& spe
     }
     // Migrations from older versions go here when version 2 exists.
     return absl::OkStatus();
-  }();
-  if (!body.ok()) {
-    ExecSimple(c, "ROLLBACK", "rolling back").IgnoreError();
-    return body;
-  }
-  return ExecSimple(c, "COMMIT", "committing the schema");
+  });
 }
 
 }  // namespace
@@ -184,6 +178,16 @@ absl::Status ExecSimple(PGconn* c, const std::string& sql, absl::string_view wha
   Result r(PQexec(c, sql.c_str()));
   if (!Ok(r)) return PgStatus(c, r, what);
   return absl::OkStatus();
+}
+
+absl::Status InTransaction(PGconn* c, const std::function<absl::Status()>& body) {
+  RETURN_IF_ERROR(ExecSimple(c, "BEGIN", "starting a transaction"));
+  absl::Status s = body();
+  if (!s.ok()) {
+    if (PQstatus(c) == CONNECTION_OK) ExecSimple(c, "ROLLBACK", "rolling back").IgnoreError();
+    return s;
+  }
+  return ExecSimple(c, "COMMIT", "committing");
 }
 
 bool Ok(const Result& r) {

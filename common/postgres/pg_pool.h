@@ -138,6 +138,9 @@ Result Exec(PGconn* c, const char* statement, const std::vector<Param>& params);
 // Runs SQL text (one or more statements); OK or the mapped error.
 absl::Status ExecSimple(PGconn* c, const std::string& sql, absl::string_view what);
 
+// BEGIN, body, COMMIT; ROLLBACK (best effort) when body fails.
+absl::Status InTransaction(PGconn* c, const std::function<absl::Status()>& body);
+
 bool Ok(const Result& r);
 std::string SqlState(const Result& r);
 // A failed statement as a status: lost connections and server shutdown or overload are

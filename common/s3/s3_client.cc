@@ -2,7 +2,6 @@
 
 #include <curl/curl.h>
 #include <openssl/hmac.h>
-#include <openssl/sha.h>
 #include <time.h>
 
 #include <algorithm>
@@ -18,6 +17,7 @@
 #include "absl/strings/strip.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
+#include "common/util/sha256.h"
 #include "common/util/status_macros.h"
 
 namespace avatar::s3 {
@@ -86,12 +86,6 @@ std::string AmzDate(absl::Time now) {
 }
 
 }  // namespace
-
-std::string Sha256Hex(absl::string_view data) {
-  unsigned char d[SHA256_DIGEST_LENGTH];
-  SHA256(reinterpret_cast<const unsigned char*>(data.data()), data.size(), d);
-  return Hex(d, sizeof(d));
-}
 
 std::string HmacSha256(absl::string_view key, absl::string_view data) {
   unsigned char d[EVP_MAX_MD_SIZE];

@@ -36,7 +36,7 @@ class S3Client {
   static absl::StatusOr<std::unique_ptr<S3Client>> Create(const S3ClientOptions& options);
   ~S3Client();
 
-  // PUT of the bytes; sha256_hex is the body's digest (signed, so the server rejects a body
+  // PUT of the bytes; sha256_hex is the body's digest (avatar::Sha256Hex) (signed, so the server rejects a body
   // that arrives changed).
   absl::Status Put(absl::string_view key, absl::string_view data, absl::string_view sha256_hex);
   absl::Status PutFile(absl::string_view key, const std::string& path, int64_t size,
@@ -79,9 +79,8 @@ struct SigV4Request {
 // The Authorization header's value.
 std::string SigV4Authorization(const SigV4Request& r);
 
-// SigV4 pieces, exposed for tests: lowercase hex SHA-256 / HMAC-SHA256 (raw bytes out), the
-// S3 URI encoding of a path (each byte outside A-Za-z0-9-._~ and '/' as %XX).
-std::string Sha256Hex(absl::string_view data);
+// SigV4 pieces, exposed for tests: HMAC-SHA256 (raw bytes out), the S3 URI encoding of a
+// path (each byte outside A-Za-z0-9-._~ and '/' as %XX).
 std::string HmacSha256(absl::string_view key, absl::string_view data);
 std::string UriEncodePath(absl::string_view path);
 

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "common/s3/s3_test_server.h"
+#include "common/util/sha256.h"
 #include "common/testing/test_dirs.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -155,8 +156,6 @@ TEST(S3ClientTest, OptionsAreChecked) {
 }
 
 TEST(S3ClientTest, SigningPrimitives) {
-  EXPECT_EQ(Sha256Hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  EXPECT_EQ(Sha256Hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   // RFC 4231 test case 2.
   const std::string mac = HmacSha256("Jefe", "what do ya want for nothing?");
   ASSERT_EQ(mac.size(), 32u);

@@ -1,0 +1,199 @@
+// The S3 object store against real servers this test starts on loopback: s3rver for the
+// bytes, PostgreSQL for the catalog. The shared conformance suite, then what only a shared
+// store has: two stores (hosts) on one bucket and catalog, retention of replaced bytes,
+// writers that spill to disk, and unreachable servers.
+#include "common/objstore/s3_object_store.h"
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "common/objstore/object_store_conformance.h"
+#include "common/postgres/postgres_test_server.h"
+#include "common/s3/s3_test_server.h"
+#include "common/util/sha256.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace avatar {
+namespace {
+
+using ::testing::HasSubstr;
+
+struct Servers {
+  std::unique_ptr<s3::S3TestServer> s3;
+  std::unique_ptr<PostgresTestServer> pg;
+};
+
+// Both servers, started on first use and stopped at exit; null (and a failure) if either
+// cannot start.
+Servers* Shared() {
+  static Servers* servers = [] {
+    auto s3 = s3::S3TestServer::Start(AVATAR_SOURCE_DIR);
+    auto pg = PostgresTestServer::Start();
+    if (!s3.ok() || !pg.ok()) {
+      ADD_FAILURE() << "cannot start the test servers: s3rver " << s3.status() << ", postgres "
+                    << pg.status();
+      return static_cast<Servers*>(nullptr);
+    }
+    auto* s = new Servers{std::move(s3).value(), std::move(pg).value()};
+    struct Stop : ::testing::Environment {
+      explicit Stop(Servers* s) : servers(s) {}
+      void TearDown() override { delete servers; }
+      Servers* servers;
+    };
+    ::testing::AddGlobalTestEnvironment(new Stop(s));
+    return s;
+  }();
+  return servers;
+}
+
+// Options for a store of its own (a fresh catalog schema and blob prefix), or for `name`'s.
+S3ObjectStoreOptions OptionsFor(const std::string& name) {
+  S3ObjectStoreOptions o;
+  o.s3 = Shared()->s3->ClientOptions("avatar-test");
+  o.create_bucket = true;
+  o.blob_prefix = name + "/";
+  o.catalog_conninfo = Shared()->pg->conninfo();
+  o.catalog_schema = name;
+  return o;
+}
+
+std::string NewName() {
+  static std::atomic<int> next{0};
+  return absl::StrCat("s", next++);
+}
+
+std::unique_ptr<ObjectStore> Open(const S3ObjectStoreOptions& o) {
+  auto store = OpenS3ObjectStore(o);
+  EXPECT_TRUE(store.ok()) << store.status();
+  return store.ok() ? std::move(store).value() : nullptr;
+}
+
+const bool kRegistered = [] {
+  RegisterObjectStoreConformanceTests("S3ObjectStore", {[]() -> std::unique_ptr<ObjectStore> {
+                                        if (Shared() == nullptr) return nullptr;
+                                        return Open(OptionsFor(NewName()));
+                                      }});
+  return true;
+}();
+
+std::string Pattern(size_t n, int seed) {
+  std::string s(n, '\0');
+  for (size_t i = 0; i < n; ++i) s[i] = static_cast<char>((i * 131 + seed * 7) % 251);
+  return s;
+}
+
+TEST(S3ObjectStoreTest, TwoHostsShareObjectsAndGenerations) {
+  ASSERT_NE(Shared(), nullptr);
+  const S3ObjectStoreOptions o = OptionsFor(NewName());
+  std::unique_ptr<ObjectStore> a = Open(o), b = Open(o);
+  ASSERT_NE(a, nullptr);
+  ASSERT_NE(b, nullptr);
+  absl::StatusOr<ObjectInfo> put = a->Put("jobs/j1/model.pt", "weights");
+  ASSERT_TRUE(put.ok()) << put.status();
+  absl::StatusOr<std::string> got = b->Get("jobs/j1/model.pt");
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_EQ(*got, "weights");
+  // Racing conditional creates from both hosts: exactly one wins.
+  std::atomic<int> wins{0}, lost{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 6; ++t) {
+    threads.emplace_back([&, t] {
+      WriteOptions create_only;
+      create_only.if_generation_match = 0;
+      absl::StatusOr<ObjectInfo> r =
+          (t % 2 ? *a : *b).Put("lock", absl::StrCat("writer ", t), create_only);
+      if (r.ok()) ++wins;
+      if (absl::IsFailedPrecondition(r.status())) ++lost;
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(wins.load(), 1);
+  EXPECT_EQ(lost.load(), 5);
+}
+
+TEST(S3ObjectStoreTest, ReplacedBytesAreRetiredAfterRetention) {
+  ASSERT_NE(Shared(), nullptr);
+  S3ObjectStoreOptions o = OptionsFor(NewName());
+  o.retain_replaced_s = 0;  // retire at once: a reader past its first window loses its bytes
+  std::unique_ptr<ObjectStore> store = Open(o);
+  ASSERT_NE(store, nullptr);
+  const std::string v1 = Pattern(3 << 20, 1);
+  ASSERT_TRUE(store->Put("big", v1).ok());
+  absl::StatusOr<std::unique_ptr<ObjectReader>> reader = store->NewReader("big");
+  ASSERT_TRUE(reader.ok());
+  std::string chunk;
+  ASSERT_TRUE((*reader)->Read(1000, &chunk).ok());
+  EXPECT_EQ(chunk, v1.substr(0, 1000));
+  ASSERT_TRUE(store->Put("big", "v2").ok());  // retires v1's blob, deleted by this commit's pass
+  absl::Status s;
+  while (s.ok()) {
+    s = (*reader)->Read(1 << 20, &chunk);
+    if (s.ok() && chunk.empty()) break;
+  }
+  EXPECT_EQ(s.code(), absl::StatusCode::kAborted) << s;
+  EXPECT_THAT(s.message(), HasSubstr("retired"));
+  absl::StatusOr<std::string> now = store->Get("big");
+  ASSERT_TRUE(now.ok());
+  EXPECT_EQ(*now, "v2");
+}
+
+TEST(S3ObjectStoreTest, LargeWritesSpillToDiskAndKeepTheirDigest) {
+  ASSERT_NE(Shared(), nullptr);
+  S3ObjectStoreOptions o = OptionsFor(NewName());
+  o.writer_memory_bytes = 64 << 10;
+  std::unique_ptr<ObjectStore> store = Open(o);
+  ASSERT_NE(store, nullptr);
+  const std::string data = Pattern(5 << 20, 2);
+  auto writer = store->NewWriter("videos/v/source");
+  ASSERT_TRUE(writer.ok());
+  for (size_t i = 0; i < data.size(); i += 300000) {
+    ASSERT_TRUE((*writer)->Append(absl::string_view(data).substr(i, 300000)).ok());
+  }
+  absl::StatusOr<ObjectInfo> info = (*writer)->Commit();
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->size, static_cast<int64_t>(data.size()));
+  EXPECT_EQ(info->sha256, Sha256Hex(data));
+  absl::StatusOr<std::string> back = store->Get("videos/v/source", {1 << 20, 2 << 20});
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(*back == data.substr(1 << 20, 2 << 20));
+}
+
+TEST(S3ObjectStoreTest, UnreachableServersAreUnavailable) {
+  ASSERT_NE(Shared(), nullptr);
+  S3ObjectStoreOptions o = OptionsFor(NewName());
+  o.catalog_conninfo = "postgresql://avatar@127.0.0.1:1/postgres";
+  auto no_catalog = OpenS3ObjectStore(o);
+  EXPECT_EQ(no_catalog.status().code(), absl::StatusCode::kUnavailable) << no_catalog.status();
+  EXPECT_THAT(no_catalog.status().message(), HasSubstr("object catalog"));
+
+  o = OptionsFor(NewName());
+  o.s3.endpoint = "http://127.0.0.1:1";
+  o.s3.connect_timeout_s = 2;
+  o.create_bucket = false;
+  std::unique_ptr<ObjectStore> store = Open(o);  // the catalog is fine
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<ObjectInfo> put = store->Put("k", "v");
+  EXPECT_EQ(put.status().code(), absl::StatusCode::kUnavailable) << put.status();
+  EXPECT_EQ(store->Stat("k").status().code(), absl::StatusCode::kNotFound);  // nothing published
+}
+
+TEST(S3ObjectStoreTest, OptionsAreChecked) {
+  S3ObjectStoreOptions o;
+  o.s3.endpoint = "http://127.0.0.1:9000";
+  o.s3.bucket = "bucket";
+  EXPECT_THAT(o.Validate().message(), HasSubstr("catalog_conninfo"));
+  o.catalog_conninfo = "host=db";
+  EXPECT_TRUE(o.Validate().ok());
+  o.blob_prefix = "no-slash";
+  EXPECT_THAT(o.Validate().message(), HasSubstr("must end in '/'"));
+  o.blob_prefix = "../x/";
+  EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace avatar
