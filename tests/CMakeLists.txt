@@ -27,7 +27,8 @@ avatar_test(access_test SRCS integration/access_test.cc
 
 avatar_benchmark(api_bench SRCS integration/api_bench.cc DEPS avatar_test_server)
 avatar_test(distributed_test SRCS integration/distributed_test.cc
-  DEPS avatar_test_server avatar_postgres_test_server PostgreSQL::PostgreSQL TIMEOUT 300)
+  DEPS avatar_test_server avatar_postgres_test_server avatar_s3_test_server
+       avatar_s3_object_store PostgreSQL::PostgreSQL TIMEOUT 300)
 avatar_test(avatard_binary_test SRCS integration/avatard_binary_test.cc
   DEPS avatar_test_server TIMEOUT 300)
 add_dependencies(avatard_binary_test avatard)

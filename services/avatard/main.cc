@@ -21,9 +21,16 @@ ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
 ABSL_FLAG(std::string, data_dir, "", "object store, job database and scratch (required)");
 ABSL_FLAG(std::string, job_store, "",
           "coordinator/all: empty = SQLite in data_dir; postgresql://USER@HOST:PORT/DB = the "
-          "shared PostgreSQL job store (password from the URI, PGPASSWORD or ~/.pgpass)");
+          "shared PostgreSQL job store (password from the URI, PGPASSWORD or ~/.pgpass); "
+          "workers: the object catalog's database with --object_store=s3://...");
 ABSL_FLAG(std::string, job_store_schema, "avatar",
           "PostgreSQL schema of the job store (created if missing)");
+ABSL_FLAG(std::string, object_store, "",
+          "empty = files under data_dir; s3://BUCKET[/PREFIX] = that S3 bucket (credentials "
+          "from AWS_ACCESS_KEY_ID / AWS_SECRET_ACCESS_KEY), catalog in --job_store (every mode)");
+ABSL_FLAG(std::string, s3_endpoint, "https://s3.amazonaws.com",
+          "S3 endpoint for --object_store=s3://... (e.g. http://minio:9000)");
+ABSL_FLAG(std::string, s3_region, "us-east-1", "S3 region (SigV4 signing scope)");
 ABSL_FLAG(std::string, peers, "",
           "coordinator mode: worker addresses, e.g. ingestion=h1:50052,training=h2:50053");
 ABSL_FLAG(std::string, internal_token_file, "",
@@ -86,6 +93,9 @@ int main(int argc, char** argv) {
   options.data_dir = absl::GetFlag(FLAGS_data_dir);
   options.job_store = absl::GetFlag(FLAGS_job_store);
   options.job_store_schema = absl::GetFlag(FLAGS_job_store_schema);
+  options.object_store = absl::GetFlag(FLAGS_object_store);
+  options.s3_endpoint = absl::GetFlag(FLAGS_s3_endpoint);
+  options.s3_region = absl::GetFlag(FLAGS_s3_region);
   options.auth_tokens_file = absl::GetFlag(FLAGS_auth_tokens);
   options.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
   options.tls_key_file = absl::GetFlag(FLAGS_tls_key);

@@ -5,8 +5,10 @@
 #include <grpcpp/grpcpp.h>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "absl/synchronization/notification.h"
 #include "common/jobstore/postgres_job_store.h"
+#include "common/objstore/s3_object_store.h"
 #include "common/jobstore/sqlite_job_store.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/rpc/auth.h"
@@ -23,6 +25,31 @@
 
 namespace avatar {
 namespace {
+
+// "s3://BUCKET[/PREFIX]" -> bucket and blob prefix ("" or ending in '/').
+bool ParseS3Url(const std::string& url, std::string* bucket, std::string* prefix) {
+  absl::string_view rest = url;
+  if (!absl::ConsumePrefix(&rest, "s3://") || rest.empty()) return false;
+  const size_t slash = rest.find('/');
+  *bucket = std::string(rest.substr(0, slash));
+  *prefix = slash == absl::string_view::npos ? "" : std::string(rest.substr(slash + 1));
+  if (!prefix->empty() && prefix->back() != '/') prefix->push_back('/');
+  return !bucket->empty();
+}
+
+absl::StatusOr<std::unique_ptr<ObjectStore>> OpenS3Store(const ServerOptions& o) {
+  S3ObjectStoreOptions so;
+  ParseS3Url(o.object_store, &so.s3.bucket, &so.blob_prefix);
+  so.s3.endpoint = o.s3_endpoint;
+  so.s3.region = o.s3_region;
+  so.catalog_conninfo = o.job_store;
+  so.catalog_schema = o.job_store_schema;
+  so.scratch_dir = (std::filesystem::path(o.data_dir) / "scratch").string();
+  std::error_code ec;
+  std::filesystem::create_directories(so.scratch_dir, ec);
+  return OpenS3ObjectStore(so);
+}
+
 
 bool IsWorkerMode(const std::string& mode, WorkerType* type) {
   return ParseWorkerType(mode, type);
@@ -57,7 +84,9 @@ class ServerImpl : public AvatarServer {
     }
     WorkerType only;
     const bool worker_mode = IsWorkerMode(o.mode, &only);
-    if (worker_mode) {
+    if (!o.object_store.empty()) {
+      ASSIGN_OR_RETURN(objects_, OpenS3Store(o));
+    } else if (worker_mode) {
       // Workers on their own host use the coordinator's store over gRPC.
       grpc::ChannelArguments args;
       args.SetMaxReceiveMessageSize(8 << 20);
@@ -237,19 +266,30 @@ absl::Status ServerOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat(
         "mode '", mode, "' is distributed: set an internal token shared by all hosts"));
   }
-  if (ParseWorkerType(mode, &t) && storage_address.empty()) {
+  if (ParseWorkerType(mode, &t) && storage_address.empty() && object_store.empty()) {
     return absl::InvalidArgumentError(
         absl::StrCat("mode '", mode, "' needs the coordinator's address for storage"));
   }
-  if (!job_store.empty()) {
-    if (!IsPostgresConninfo(job_store)) {
-      return absl::InvalidArgumentError(
-          "job_store must be empty (SQLite under data_dir) or a postgresql:// URI");
-    }
-    if (ParseWorkerType(mode, &t)) {
+  if (!job_store.empty() && !IsPostgresConninfo(job_store)) {
+    return absl::InvalidArgumentError(
+        "job_store must be empty (SQLite under data_dir) or a postgresql:// URI");
+  }
+  const bool worker = ParseWorkerType(mode, &t);
+  if (!object_store.empty()) {
+    std::string bucket, prefix;
+    if (!ParseS3Url(object_store, &bucket, &prefix)) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "mode '", mode, "' keeps no job records; give job_store to the coordinator"));
+          "object_store '", object_store, "' must be empty (files under data_dir) or s3://BUCKET[/PREFIX]"));
     }
+    if (job_store.empty()) {
+      return absl::InvalidArgumentError(
+          "object_store s3://... keeps its catalog in PostgreSQL: set job_store to a "
+          "postgresql:// URI (on workers too)");
+    }
+  } else if (worker && !job_store.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "mode '", mode, "' keeps no job records; give job_store to the coordinator (workers "
+        "need it only with an s3:// object_store)"));
   }
   if (max_upload_bytes <= 0) return absl::InvalidArgumentError("max_upload_bytes must be > 0");
   if (ingestion_concurrency < 1 || training_concurrency < 1 || appearance_concurrency < 1 ||

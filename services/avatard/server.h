@@ -30,6 +30,15 @@ struct ServerOptions {
   // PGPASSWORD or ~/.pgpass instead of the URI.
   std::string job_store;
   std::string job_store_schema = "avatar";
+  // Object store: empty keeps the filesystem store under <data_dir>/objects (in distributed
+  // mode the coordinator's, served to workers by its StorageService). "s3://BUCKET[/PREFIX]"
+  // keeps the bytes in that bucket at s3_endpoint (credentials from AWS_ACCESS_KEY_ID and
+  // AWS_SECRET_ACCESS_KEY) and their catalog in the PostgreSQL job_store (schema
+  // job_store_schema), in every mode: workers then read and write the bucket themselves and
+  // need job_store too, but no storage_address.
+  std::string object_store;
+  std::string s3_endpoint = "https://s3.amazonaws.com";
+  std::string s3_region = "us-east-1";
   // Coordinator only, distributed mode: worker addresses by type
   // ("ingestion" -> "host:port", ...). Types left out run in-process.
   std::map<std::string, std::string> worker_addresses;

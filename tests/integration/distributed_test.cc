@@ -5,10 +5,14 @@
 
 #include <libpq-fe.h>
 
+#include <stdlib.h>
+
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "common/objstore/s3_object_store.h"
 #include "common/postgres/postgres_test_server.h"
+#include "common/s3/s3_test_server.h"
 #include "tests/integration/test_server.h"
 
 namespace avatar::testing {
@@ -141,6 +145,66 @@ TEST(DistributedTest, CoordinatorOnPostgresResumesJobAfterRestart) {
   PQfinish(c);
 }
 
+// The whole shared-systems deployment: objects in an S3 bucket (s3rver) with their catalog
+// and the job records in PostgreSQL. The remote ingestion worker reads and writes the bucket
+// itself (no StorageService), and no host keeps objects on its own disk.
+TEST(DistributedTest, CoordinatorAndWorkerOnS3AndPostgres) {
+  absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
+  ASSERT_TRUE(pg.ok()) << pg.status();
+  absl::StatusOr<std::unique_ptr<s3::S3TestServer>> s3 = s3::S3TestServer::Start(AVATAR_SOURCE_DIR);
+  ASSERT_TRUE(s3.ok()) << s3.status();
+  const s3::S3ClientOptions bucket = (*s3)->ClientOptions("avatar-cluster");
+  auto admin = s3::S3Client::Create(bucket);
+  ASSERT_TRUE(admin.ok());
+  ASSERT_TRUE((*admin)->CreateBucket().ok());
+  ::setenv("AWS_ACCESS_KEY_ID", bucket.access_key_id.c_str(), 1);
+  ::setenv("AWS_SECRET_ACCESS_KEY", bucket.secret_access_key.c_str(), 1);
+
+  ServerOptions shared;
+  shared.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
+  shared.job_store_schema = "cluster";
+  shared.object_store = "s3://avatar-cluster/prod";
+  shared.s3_endpoint = (*s3)->endpoint();
+  shared.internal_token = kInternalToken;
+  ServerOptions w = shared;
+  w.mode = "ingestion";
+  TestServer worker(w);
+  ServerOptions c = shared;
+  c.mode = "coordinator";
+  c.worker_addresses["ingestion"] = worker.address();
+  TestServer coordinator(c);
+
+  auto client = coordinator.NewClient();
+  auto video = client->Upload(TestDataPath("grid/bbaf2n.mpg"));
+  ASSERT_TRUE(video.ok()) << video.status();
+  auto job = client->CreateAvatar({video->video_id()}, FastAvatarOptions());
+  ASSERT_TRUE(job.ok()) << job.status();
+  auto done = client->Wait(job->job_id());
+  ASSERT_TRUE(done.ok()) << done.status();
+  ASSERT_EQ(done->state(), v1::SUCCEEDED) << done->DebugString();
+  const std::string glb = coordinator.data_dir() + "/avatar.glb";
+  ASSERT_TRUE(client->Download(job->job_id(), "avatar.glb", glb).ok());
+  EXPECT_GT(std::filesystem::file_size(glb), 10000u);
+
+  // Every object is in the bucket's catalog, the worker's frames included; neither host
+  // wrote objects to its own data_dir.
+  S3ObjectStoreOptions so;
+  so.s3 = bucket;
+  so.blob_prefix = "prod/";
+  so.catalog_conninfo = shared.job_store;
+  so.catalog_schema = "cluster";
+  auto store = OpenS3ObjectStore(so);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto frames = (*store)->List(absl::StrCat("tenants/default/jobs/", job->job_id(), "/ingest/"));
+  ASSERT_TRUE(frames.ok()) << frames.status();
+  EXPECT_GT(frames->objects.size(), 10u);
+  auto avatar = (*store)->Stat(absl::StrCat("tenants/default/jobs/", job->job_id(),
+                                            "/export/avatar.glb"));
+  EXPECT_TRUE(avatar.ok()) << avatar.status();
+  EXPECT_TRUE(coordinator.ObjectKeys().empty());
+  EXPECT_TRUE(worker.ObjectKeys().empty());
+}
+
 TEST(DistributedTest, JobStoreOptionIsChecked) {
   ServerOptions o;
   o.data_dir = "/tmp/unused";
@@ -153,6 +217,14 @@ TEST(DistributedTest, JobStoreOptionIsChecked) {
   o.storage_address = "coordinator:50051";
   EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(o.Validate().message().find("keeps no job records"), std::string::npos);
+  o.object_store = "s3://bucket/prefix";  // a worker on S3 needs the catalog's database
+  EXPECT_TRUE(o.Validate().ok()) << o.Validate();
+  o.storage_address.clear();
+  EXPECT_TRUE(o.Validate().ok()) << o.Validate();
+  o.job_store.clear();
+  EXPECT_NE(o.Validate().message().find("catalog in PostgreSQL"), std::string::npos);
+  o.object_store = "gs://bucket";
+  EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(DistributedTest, DistributedModesRequireInternalToken) {
