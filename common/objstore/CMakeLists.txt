@@ -28,4 +28,5 @@ if(AVATAR_BUILD_TESTS)
     TIMEOUT 300)
 endif()
 
-avatar_benchmark(objstore_bench SRCS objstore_bench.cc DEPS avatar_objstore)
+avatar_benchmark(objstore_bench SRCS objstore_bench.cc
+  DEPS avatar_objstore avatar_s3_object_store avatar_s3_test_server avatar_postgres_test_server)

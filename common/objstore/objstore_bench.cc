@@ -1,5 +1,8 @@
-// Filesystem ObjectStore throughput: 64 MiB objects written in 1 MiB appends (with the
-// default fsync-on-commit) and read back in 1 MiB reads. Run:
+// ObjectStore throughput: 64 MiB objects written in 1 MiB appends (the filesystem store with
+// its default fsync-on-commit) and read back in 1 MiB reads, and the latency of one
+// frame-sized (32 KiB) Put, for the filesystem store and the S3 store (s3rver + PostgreSQL
+// catalog started by this binary on loopback: what the S3 store's protocol costs here, not
+// what a real S3 service does). Run:
 //   objstore_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 // and read the median bytes_per_second.
 #include <stdlib.h>
@@ -8,9 +11,13 @@
 #include <memory>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "benchmark/benchmark.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/objstore/memory_object_store.h"
+#include "common/objstore/s3_object_store.h"
+#include "common/postgres/postgres_test_server.h"
+#include "common/s3/s3_test_server.h"
 
 namespace avatar {
 namespace {
@@ -105,6 +112,58 @@ void BM_MemoryPutGet64MiB(benchmark::State& state) {
   state.SetBytesProcessed(state.iterations() * 2 * kObjectBytes);
 }
 BENCHMARK(BM_MemoryPutGet64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The S3 store on local servers, started once for the whole run.
+ObjectStore& S3Store() {
+  static ObjectStore* store = [] {
+    static auto s3 = s3::S3TestServer::Start(AVATAR_SOURCE_DIR);
+    static auto pg = PostgresTestServer::Start();
+    if (!s3.ok() || !pg.ok()) std::abort();
+    S3ObjectStoreOptions o;
+    o.s3 = (*s3)->ClientOptions("bench");
+    o.create_bucket = true;
+    o.catalog_conninfo = (*pg)->conninfo();
+    o.retain_replaced_s = 0;  // overwritten blobs go at once: the bench rewrites one key
+    auto opened = OpenS3ObjectStore(o);
+    if (!opened.ok()) std::abort();
+    return opened->release();
+  }();
+  return *store;
+}
+
+void BM_S3PutGet64MiB(benchmark::State& state) {
+  ObjectStore& store = S3Store();
+  const std::string chunk(kAppendBytes, 'x');
+  for (auto _ : state) {
+    PutObject(store, "bench/object", chunk, state);
+    GetObject(store, "bench/object", state);
+  }
+  state.SetBytesProcessed(state.iterations() * 2 * kObjectBytes);
+}
+BENCHMARK(BM_S3PutGet64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// One 32 KiB object (an extracted JPEG frame's size) per iteration, new keys: arg 0 the
+// filesystem store (fsync), 1 the S3 store.
+void BM_Put32KiB(benchmark::State& state) {
+  std::string root;
+  std::unique_ptr<ObjectStore> fs;
+  if (state.range(0) == 0) {
+    root = BenchRoot();
+    fs = OpenFs(root, true);
+  }
+  ObjectStore& store = state.range(0) == 0 ? *fs : S3Store();
+  const std::string frame(32 << 10, 'f');
+  static int next = 0;
+  for (auto _ : state) {
+    if (!store.Put(absl::StrCat("frames/", next++, ".jpg"), frame).ok()) {
+      state.SkipWithError("Put failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations());
+  fs.reset();
+  if (!root.empty()) std::filesystem::remove_all(root);
+}
+BENCHMARK(BM_Put32KiB)->ArgName("s3")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 }  // namespace
 }  // namespace avatar

@@ -28,6 +28,9 @@ using pg::T;
 constexpr int kCatalogVersion = 1;
 constexpr int64_t kReadWindowBytes = int64_t{1} << 20;  // bytes fetched per ranged GET
 constexpr int kGarbagePerPass = 32;
+// S3's limit for one PUT; larger objects would need a multipart upload (not built: uploads
+// are capped at 2 GiB by default).
+constexpr int64_t kMaxSinglePutBytes = int64_t{5} << 30;
 
 std::string CatalogV1(const std::string& s) {
   return absl::StrCat(
@@ -339,6 +342,11 @@ class S3ObjectStore : public ObjectStore {
 
 absl::Status S3Writer::Append(absl::string_view data) {
   if (done_) return absl::FailedPreconditionError("writer already committed");
+  if (size_ + static_cast<int64_t>(data.size()) > kMaxSinglePutBytes) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "object \"", key_, "\" would pass 5 GiB, the largest single S3 PUT; multipart "
+        "uploads are not supported"));
+  }
   hash_.Update(data);
   size_ += static_cast<int64_t>(data.size());
   if (file_ == nullptr && static_cast<int64_t>(buffer_.size() + data.size()) >

@@ -13,8 +13,9 @@
 //   blobs stay for retain_replaced_s, then a later write or delete removes them
 //   (<schema>.object_garbage);
 // - List, Stat and generations come from the catalog, so they are consistent at once.
-// A blob can be orphaned (uploaded, catalog unreachable, the outcome unknown); orphans are
-// never visible and cost only their bytes.
+// Objects are at most 5 GiB (one S3 PUT; no multipart uploads). A blob can be orphaned
+// (uploaded, catalog unreachable, the outcome unknown); orphans are never visible and cost
+// only their bytes.
 #ifndef AVATAR_COMMON_OBJSTORE_S3_OBJECT_STORE_H_
 #define AVATAR_COMMON_OBJSTORE_S3_OBJECT_STORE_H_
 
