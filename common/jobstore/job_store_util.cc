@@ -106,6 +106,25 @@ absl::StatusOr<ListCursor> DecodePageToken(absl::string_view token, absl::string
   return cursor;
 }
 
+absl::StatusOr<ListCursor> StartList(absl::string_view kind, absl::string_view tenant,
+                                     int page_size, absl::string_view page_token) {
+  RETURN_IF_ERROR(ValidateListPageSize(page_size));
+  if (page_token.empty()) return ListCursor{INT64_MAX, ""};
+  return DecodePageToken(page_token, kind, tenant);
+}
+
+RecordPage FinishList(absl::string_view kind, absl::string_view tenant, int page_size,
+                      std::vector<Record> records) {
+  RecordPage page;
+  page.records = std::move(records);
+  if (static_cast<int>(page.records.size()) > page_size) {
+    page.records.resize(page_size);
+    page.next_page_token = EncodePageToken(
+        kind, tenant, {page.records.back().create_time_us, page.records.back().id});
+  }
+  return page;
+}
+
 bool IsAfterCursor(const Record& record, const ListCursor& cursor) {
   return record.create_time_us < cursor.create_time_us ||
          (record.create_time_us == cursor.create_time_us && record.id < cursor.id);
@@ -123,6 +142,14 @@ void SortNewestFirstUnique(std::vector<Record>* records) {
                                return a.kind == b.kind && a.id == b.id;
                              }),
                  records->end());
+}
+
+Record CreatedRecord(const Record& record, int64_t now_us) {
+  Record stored = record;
+  stored.version = 1;
+  stored.create_time_us = now_us;
+  stored.update_time_us = now_us;
+  return stored;
 }
 
 absl::Status RecordNotFoundError(absl::string_view kind, absl::string_view id) {

@@ -42,6 +42,14 @@ std::string EncodePageToken(absl::string_view kind, absl::string_view tenant,
 // INVALID_ARGUMENT if the token is malformed or was issued for another kind/tenant.
 absl::StatusOr<ListCursor> DecodePageToken(absl::string_view token, absl::string_view kind,
                                            absl::string_view tenant);
+// List's first step in every backend: checks page_size and decodes page_token. An empty token
+// gives the first page's cursor (INT64_MAX, ""), before every record the clock can write.
+absl::StatusOr<ListCursor> StartList(absl::string_view kind, absl::string_view tenant,
+                                     int page_size, absl::string_view page_token);
+// List's last step: `records` (in List order, up to page_size + 1 of them, the extra one
+// telling that another page exists) become the page and its next_page_token.
+RecordPage FinishList(absl::string_view kind, absl::string_view tenant, int page_size,
+                      std::vector<Record> records);
 // True if `record` comes strictly after `cursor` in List order.
 bool IsAfterCursor(const Record& record, const ListCursor& cursor);
 // List order: newest first (create_time_us desc, then id desc).
@@ -49,6 +57,9 @@ bool NewerFirst(const Record& a, const Record& b);
 // Sorts into List order and drops repeats of one (kind, id): what ListByState returns when a
 // backend gathers its rows state by state (a state named twice must not repeat records).
 void SortNewestFirstUnique(std::vector<Record>* records);
+
+// What Create returns: the record as stored (version 1, both times now_us).
+Record CreatedRecord(const Record& record, int64_t now_us);
 
 // The errors every backend reports the same way: NOT_FOUND for (kind, id) and for an alt_key
 // lookup, ALREADY_EXISTS for a taken id or alt_key.

@@ -34,10 +34,7 @@ class MemoryJobStore : public JobStore {
           record.kind, " with alt_key \"", record.alt_key, "\" already exists for tenant \"",
           record.tenant, "\" (", alt_index_[alt], ")"));
     }
-    Record stored = record;
-    stored.version = 1;
-    stored.create_time_us = clock_.NextMicros();
-    stored.update_time_us = stored.create_time_us;
+    const Record stored = CreatedRecord(record, clock_.NextMicros());
     if (!record.alt_key.empty()) alt_index_[alt] = record.id;
     records_[key] = stored;
     return stored;
@@ -92,11 +89,7 @@ class MemoryJobStore : public JobStore {
 
   absl::StatusOr<RecordPage> List(absl::string_view kind, absl::string_view tenant,
                                   int page_size, absl::string_view page_token) override {
-    RETURN_IF_ERROR(ValidateListPageSize(page_size));
-    std::optional<ListCursor> cursor;
-    if (!page_token.empty()) {
-      ASSIGN_OR_RETURN(cursor, DecodePageToken(page_token, kind, tenant));
-    }
+    ASSIGN_OR_RETURN(const ListCursor cursor, StartList(kind, tenant, page_size, page_token));
     std::vector<Record> matching;
     {
       absl::MutexLock lock(&mu_);
@@ -104,20 +97,14 @@ class MemoryJobStore : public JobStore {
       for (auto it = records_.lower_bound(RecordKey{k, ""});
            it != records_.end() && it->first.first == k; ++it) {
         const Record& r = it->second;
-        if ((tenant.empty() || r.tenant == tenant) && (!cursor || IsAfterCursor(r, *cursor))) {
+        if ((tenant.empty() || r.tenant == tenant) && IsAfterCursor(r, cursor)) {
           matching.push_back(r);
         }
       }
     }
     std::sort(matching.begin(), matching.end(), NewerFirst);
-    RecordPage page;
-    if (static_cast<int>(matching.size()) > page_size) {
-      matching.resize(page_size);
-      page.next_page_token = EncodePageToken(
-          kind, tenant, {matching.back().create_time_us, matching.back().id});
-    }
-    page.records = std::move(matching);
-    return page;
+    if (static_cast<int>(matching.size()) > page_size + 1) matching.resize(page_size + 1);
+    return FinishList(kind, tenant, page_size, std::move(matching));
   }
 
   absl::StatusOr<std::vector<Record>> ListByState(

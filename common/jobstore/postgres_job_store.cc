@@ -121,11 +121,7 @@ class PostgresJobStore : public JobStore {
         }
         return pg::PgStatus(c, r, absl::StrCat("job store: creating ", record.kind, " ", record.id));
       }
-      Record stored = record;
-      stored.version = 1;
-      stored.create_time_us = now_us;
-      stored.update_time_us = now_us;
-      return stored;
+      return CreatedRecord(record, now_us);
     });
   }
 
@@ -183,30 +179,20 @@ class PostgresJobStore : public JobStore {
 
   absl::StatusOr<RecordPage> List(absl::string_view kind, absl::string_view tenant,
                                   int page_size, absl::string_view page_token) override {
-    RETURN_IF_ERROR(ValidateListPageSize(page_size));
-    // First page: (INT64_MAX, "") sorts after every row the clock can write.
-    ListCursor cursor{INT64_MAX, ""};
-    if (!page_token.empty()) {
-      ASSIGN_OR_RETURN(cursor, DecodePageToken(page_token, kind, tenant));
-    }
+    ASSIGN_OR_RETURN(const ListCursor cursor, StartList(kind, tenant, page_size, page_token));
     return pool_->With([&](PGconn* c) -> absl::StatusOr<RecordPage> {
       const int64_t limit = page_size + 1;  // one extra row tells whether another page exists
-      RecordPage page;
+      std::vector<Record> records;
       if (tenant.empty()) {
-        ASSIGN_OR_RETURN(page.records,
+        ASSIGN_OR_RETURN(records,
                          Query(c, "list_any",
                                {T(kind), I(cursor.create_time_us), T(cursor.id), I(limit)}));
       } else {
-        ASSIGN_OR_RETURN(page.records, Query(c, "list_tenant",
-                                             {T(kind), T(tenant), I(cursor.create_time_us),
-                                              T(cursor.id), I(limit)}));
+        ASSIGN_OR_RETURN(records, Query(c, "list_tenant",
+                                        {T(kind), T(tenant), I(cursor.create_time_us),
+                                         T(cursor.id), I(limit)}));
       }
-      if (static_cast<int>(page.records.size()) > page_size) {
-        page.records.resize(page_size);
-        page.next_page_token = EncodePageToken(
-            kind, tenant, {page.records.back().create_time_us, page.records.back().id});
-      }
-      return page;
+      return FinishList(kind, tenant, page_size, std::move(records));
     }, /*retry_read=*/true);
   }
 

@@ -15,6 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/jobstore/job_store_conformance.h"
 #include "common/postgres/postgres_test_server.h"
+#include "common/testing/shared_test_server.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -23,24 +24,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
-// One server for the whole binary, started on first use, stopped at exit.
 PostgresTestServer* Server() {
-  static PostgresTestServer* server = [] {
-    absl::StatusOr<std::unique_ptr<PostgresTestServer>> s = PostgresTestServer::Start();
-    if (!s.ok()) {
-      ADD_FAILURE() << "cannot start the test PostgreSQL server: " << s.status();
-      return static_cast<PostgresTestServer*>(nullptr);
-    }
-    struct Stop : ::testing::Environment {
-      explicit Stop(PostgresTestServer* s) : server(s) {}
-      void TearDown() override { delete server; }
-      PostgresTestServer* server;
-    };
-    PostgresTestServer* raw = s->release();
-    ::testing::AddGlobalTestEnvironment(new Stop(raw));
-    return raw;
-  }();
-  return server;
+  return SharedTestServer<PostgresTestServer>("the test PostgreSQL server",
+                                              [] { return PostgresTestServer::Start(); });
 }
 
 std::string NewSchema() {

@@ -122,11 +122,7 @@ class SqliteJobStore : public JobStore {
       }
       return step.status();
     }
-    Record stored = record;
-    stored.version = 1;
-    stored.create_time_us = now_us;
-    stored.update_time_us = now_us;
-    return stored;
+    return CreatedRecord(record, now_us);
   }
 
   absl::StatusOr<Record> Get(absl::string_view kind, absl::string_view id,
@@ -200,11 +196,7 @@ class SqliteJobStore : public JobStore {
 
   absl::StatusOr<RecordPage> List(absl::string_view kind, absl::string_view tenant,
                                   int page_size, absl::string_view page_token) override {
-    RETURN_IF_ERROR(ValidateListPageSize(page_size));
-    ListCursor cursor{INT64_MAX, ""};
-    if (!page_token.empty()) {
-      ASSIGN_OR_RETURN(cursor, DecodePageToken(page_token, kind, tenant));
-    }
+    ASSIGN_OR_RETURN(const ListCursor cursor, StartList(kind, tenant, page_size, page_token));
     absl::MutexLock lock(&mu_);
     Statement& s = tenant.empty() ? list_any_ : list_tenant_;
     ScopedReset reset(&s);
@@ -215,18 +207,13 @@ class SqliteJobStore : public JobStore {
     // the clock never reaches.
     s.BindText(4, cursor.id);
     s.BindInt64(5, page_size + 1);  // one extra row tells whether another page exists
-    RecordPage page;
+    std::vector<Record> records;
     while (true) {
       ASSIGN_OR_RETURN(bool row, s.Step());
       if (!row) break;
-      page.records.push_back(ReadRecord(s));
+      records.push_back(ReadRecord(s));
     }
-    if (static_cast<int>(page.records.size()) > page_size) {
-      page.records.resize(page_size);
-      page.next_page_token = EncodePageToken(
-          kind, tenant, {page.records.back().create_time_us, page.records.back().id});
-    }
-    return page;
+    return FinishList(kind, tenant, page_size, std::move(records));
   }
 
   absl::StatusOr<std::vector<Record>> ListByState(

@@ -14,6 +14,7 @@
 #include "common/objstore/object_store_conformance.h"
 #include "common/postgres/postgres_test_server.h"
 #include "common/s3/s3_test_server.h"
+#include "common/testing/shared_test_server.h"
 #include "common/util/sha256.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -24,31 +25,19 @@ namespace {
 using ::testing::HasSubstr;
 
 struct Servers {
-  std::unique_ptr<s3::S3TestServer> s3;
-  std::unique_ptr<PostgresTestServer> pg;
+  s3::S3TestServer* s3;
+  PostgresTestServer* pg;
 };
 
 // Both servers, started on first use and stopped at exit; null (and a failure) if either
 // cannot start.
 Servers* Shared() {
-  static Servers* servers = [] {
-    auto s3 = s3::S3TestServer::Start(AVATAR_SOURCE_DIR);
-    auto pg = PostgresTestServer::Start();
-    if (!s3.ok() || !pg.ok()) {
-      ADD_FAILURE() << "cannot start the test servers: s3rver " << s3.status() << ", postgres "
-                    << pg.status();
-      return static_cast<Servers*>(nullptr);
-    }
-    auto* s = new Servers{std::move(s3).value(), std::move(pg).value()};
-    struct Stop : ::testing::Environment {
-      explicit Stop(Servers* s) : servers(s) {}
-      void TearDown() override { delete servers; }
-      Servers* servers;
-    };
-    ::testing::AddGlobalTestEnvironment(new Stop(s));
-    return s;
-  }();
-  return servers;
+  static Servers servers{
+      SharedTestServer<s3::S3TestServer>(
+          "s3rver", [] { return s3::S3TestServer::Start(AVATAR_SOURCE_DIR); }),
+      SharedTestServer<PostgresTestServer>("the test PostgreSQL server",
+                                           [] { return PostgresTestServer::Start(); })};
+  return servers.s3 != nullptr && servers.pg != nullptr ? &servers : nullptr;
 }
 
 // Options for a store of its own (a fresh catalog schema and blob prefix), or for `name`'s.

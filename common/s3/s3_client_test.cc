@@ -10,6 +10,7 @@
 #include <string>
 
 #include "common/s3/s3_test_server.h"
+#include "common/testing/shared_test_server.h"
 #include "common/util/sha256.h"
 #include "common/testing/test_dirs.h"
 #include "gmock/gmock.h"
@@ -21,22 +22,8 @@ namespace {
 using ::testing::HasSubstr;
 
 S3TestServer* Server() {
-  static S3TestServer* server = [] {
-    auto s = S3TestServer::Start(AVATAR_SOURCE_DIR);
-    if (!s.ok()) {
-      ADD_FAILURE() << "cannot start s3rver: " << s.status();
-      return static_cast<S3TestServer*>(nullptr);
-    }
-    struct Stop : ::testing::Environment {
-      explicit Stop(S3TestServer* s) : server(s) {}
-      void TearDown() override { delete server; }
-      S3TestServer* server;
-    };
-    S3TestServer* raw = s->release();
-    ::testing::AddGlobalTestEnvironment(new Stop(raw));
-    return raw;
-  }();
-  return server;
+  return SharedTestServer<S3TestServer>("s3rver",
+                                        [] { return S3TestServer::Start(AVATAR_SOURCE_DIR); });
 }
 
 std::unique_ptr<S3Client> NewClient(const std::string& bucket) {

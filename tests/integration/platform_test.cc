@@ -523,32 +523,9 @@ TEST(PlatformTest, CancelStopsRunningStageQuickly) {
 
 TEST(PlatformTest, CoordinatorRestartResumesJob) {
   TestServer server;
-  std::string job_id;
-  {
-    auto client = server.NewClient();
-    auto video = client->Upload(LongClipPath());
-    ASSERT_TRUE(video.ok()) << video.status();
-    v1::MotionOptions mo;  // every frame: a long ingest to interrupt
-    mo.set_solver("landmarks");
-    auto job = client->TrackMotion(video->video_id(), "", mo);
-    ASSERT_TRUE(job.ok());
-    job_id = job->job_id();
-    PollJob(client.get(), job_id, [](const v1::Job& j) {
-      return j.stages(0).state() == v1::STAGE_RUNNING && j.stages(0).fraction_done() > 0.05;
-    });
-  }
+  const std::string job_id = StartLongJobInIngest(server);
   server.Restart();  // SIGTERM-like shutdown mid-stage, then a new process on the same data
-  auto client = server.NewClient();
-  // The interrupted ingest ran again and finished; the rest of the job is not the point.
-  v1::Job resumed = PollJob(client.get(), job_id, [](const v1::Job& j) {
-    return j.stages(0).state() == v1::STAGE_SUCCEEDED || j.state() == v1::FAILED;
-  });
-  EXPECT_EQ(resumed.stages(0).state(), v1::STAGE_SUCCEEDED) << resumed.DebugString();
-  EXPECT_EQ(resumed.stages(0).attempts(), 2);
-  ASSERT_TRUE(client->CancelJob(job_id).ok());
-  auto done = client->Wait(job_id);
-  ASSERT_TRUE(done.ok()) << done.status();
-  EXPECT_TRUE(done->state() == v1::CANCELLED || done->state() == v1::SUCCEEDED) << done->DebugString();
+  ExpectIngestResumedThenCancel(server, job_id);
 }
 
 TEST(PlatformTest, IdempotencyKeyAndPaging) {

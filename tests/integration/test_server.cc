@@ -111,6 +111,37 @@ v1::Job PollJob(AvatarClient* client, const std::string& id,
   return job;
 }
 
+std::string StartLongJobInIngest(TestServer& server) {
+  auto client = server.NewClient();
+  auto video = client->Upload(LongClipPath());
+  EXPECT_TRUE(video.ok()) << video.status();
+  if (!video.ok()) return "";
+  v1::MotionOptions mo;  // every frame: a long ingest to interrupt
+  mo.set_solver("landmarks");
+  auto job = client->TrackMotion(video->video_id(), "", mo);
+  EXPECT_TRUE(job.ok()) << job.status();
+  if (!job.ok()) return "";
+  PollJob(client.get(), job->job_id(), [](const v1::Job& j) {
+    return j.stages(0).state() == v1::STAGE_RUNNING && j.stages(0).fraction_done() > 0.05;
+  });
+  return job->job_id();
+}
+
+void ExpectIngestResumedThenCancel(TestServer& server, const std::string& job_id) {
+  ASSERT_FALSE(job_id.empty());
+  auto client = server.NewClient();
+  v1::Job resumed = PollJob(client.get(), job_id, [](const v1::Job& j) {
+    return j.stages(0).state() == v1::STAGE_SUCCEEDED || j.state() == v1::FAILED;
+  });
+  EXPECT_EQ(resumed.stages(0).state(), v1::STAGE_SUCCEEDED) << resumed.DebugString();
+  EXPECT_EQ(resumed.stages(0).attempts(), 2);
+  ASSERT_TRUE(client->CancelJob(job_id).ok());
+  auto done = client->Wait(job_id);
+  ASSERT_TRUE(done.ok()) << done.status();
+  EXPECT_TRUE(done->state() == v1::CANCELLED || done->state() == v1::SUCCEEDED)
+      << done->DebugString();
+}
+
 int PickUnusedPort() {
   int fd = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in addr{};

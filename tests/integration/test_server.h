@@ -71,6 +71,13 @@ class TestServer {
 v1::Job PollJob(AvatarClient* client, const std::string& id,
                 const std::function<bool(const v1::Job&)>& pred, double timeout_s = 120);
 
+// For restart tests: starts a landmarks TrackMotion job on LongClipPath() and returns its id
+// once its ingest stage is running and 5 % done (a long stage to interrupt).
+std::string StartLongJobInIngest(TestServer& server);
+// After the restart: the interrupted ingest ran a second attempt and finished; then cancels
+// the job and waits for it to end (the rest of the job is not the point).
+void ExpectIngestResumedThenCancel(TestServer& server, const std::string& job_id);
+
 // A loopback TCP port that was free a moment ago.
 int PickUnusedPort();
 
