@@ -2,7 +2,7 @@
 # catalog): connection pool, prepared statements, versioned schema, status mapping; and a real
 # PostgreSQL server for tests and benchmarks.
 avatar_library(avatar_postgres
-  SRCS pg_pool.cc
+  SRCS pg_pool.cc pg_lease.cc
   DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings
        absl::synchronization)
 

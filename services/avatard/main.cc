@@ -139,5 +139,10 @@ int main(int argc, char** argv) {
   });
   (*server)->Wait();
   waiter.detach();
+  if (absl::Status reason = (*server)->shutdown_reason(); !reason.ok()) {
+    std::cerr << "avatard: " << avatar::StatusCodeName(reason.code()) << ": " << reason.message()
+              << "\n";
+    return 1;
+  }
   return 0;
 }

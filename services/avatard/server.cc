@@ -1,5 +1,7 @@
 #include "services/avatard/server.h"
 
+#include <unistd.h>
+
 #include <filesystem>
 
 #include <grpcpp/grpcpp.h>
@@ -9,6 +11,7 @@
 #include "absl/synchronization/notification.h"
 #include "common/jobstore/postgres_job_store.h"
 #include "common/objstore/s3_object_store.h"
+#include "common/postgres/pg_lease.h"
 #include "common/jobstore/sqlite_job_store.h"
 #include "common/objstore/fs_object_store.h"
 #include "common/rpc/auth.h"
@@ -57,7 +60,10 @@ bool IsWorkerMode(const std::string& mode, WorkerType* type) {
 
 class ServerImpl : public AvatarServer {
  public:
-  ~ServerImpl() override { Shutdown(); }
+  ~ServerImpl() override {
+    Shutdown();
+    lease_.reset();  // the jobs it guards have stopped; joins its watchdog while mu_ lives
+  }
 
   const std::string& address() const override { return address_; }
 
@@ -74,6 +80,11 @@ class ServerImpl : public AvatarServer {
   }
 
   void Wait() override { done_.WaitForNotification(); }
+
+  absl::Status shutdown_reason() const override {
+    absl::MutexLock lock(&reason_mu_);
+    return shutdown_reason_;
+  }
 
   absl::Status Init(const ServerOptions& o) {
     std::error_code ec;
@@ -152,6 +163,24 @@ class ServerImpl : public AvatarServer {
     }
 
     if (!worker_mode) {
+      if (!o.job_store.empty()) {
+        pg::LeaseOptions lease;
+        lease.conninfo = o.job_store;
+        lease.name = absl::StrCat("avatar coordinator: schema ", o.job_store_schema);
+        char host[256] = {0};
+        ::gethostname(host, sizeof(host) - 1);
+        lease.holder = absl::StrCat("avatard coordinator on ", host, " pid ", ::getpid());
+        ASSIGN_OR_RETURN(lease_, pg::Lease::Acquire(lease, [this] {
+                           {
+                             absl::MutexLock lock(&reason_mu_);
+                             shutdown_reason_ = absl::UnavailableError(
+                                 "lost the coordinator's lease on the PostgreSQL job store (its "
+                                 "session broke); stopped so that no two coordinators run the "
+                                 "same jobs. Restart it once the database is reachable");
+                           }
+                           Shutdown();
+                         }));
+      }
       if (o.job_store.empty()) {
         SqliteJobStoreOptions js;
         js.path = (std::filesystem::path(o.data_dir) / "jobs.sqlite").string();
@@ -221,6 +250,10 @@ class ServerImpl : public AvatarServer {
   }
 
  private:
+  // The coordinator's lease on a PostgreSQL job store (null otherwise).
+  std::unique_ptr<pg::Lease> lease_;
+  mutable absl::Mutex reason_mu_;
+  absl::Status shutdown_reason_ ABSL_GUARDED_BY(reason_mu_);
   absl::Mutex mu_;
   bool shut_down_ = false;
   absl::Notification done_;

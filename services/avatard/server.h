@@ -28,6 +28,10 @@ struct ServerOptions {
   // coordinator on another host resumes the same jobs. One coordinator per schema at a time:
   // each resumes every running job it finds when it starts. The password can come from
   // PGPASSWORD or ~/.pgpass instead of the URI.
+  // A coordinator on PostgreSQL holds an exclusive lease on its schema (an advisory lock on
+  // a session of its own): a second one fails to start with FAILED_PRECONDITION naming the
+  // holder, and one whose lease session breaks shuts down (shutdown_reason) rather than risk
+  // running jobs a replacement has taken over.
   std::string job_store;
   std::string job_store_schema = "avatar";
   // Object store: empty keeps the filesystem store under <data_dir>/objects (in distributed
@@ -83,8 +87,13 @@ class AvatarServer {
   // Stops accepting RPCs, cancels/checkpoints running stages, persists state, returns when
   // everything has stopped. Idempotent.
   virtual void Shutdown() = 0;
-  // Blocks until Shutdown() is called from another thread or a signal handler.
+  // Blocks until Shutdown() is called from another thread or a signal handler, or the server
+  // shuts itself down (see shutdown_reason).
   virtual void Wait() = 0;
+  // After Wait: OK for a requested shutdown; UNAVAILABLE when the server stopped on its own
+  // (a coordinator on PostgreSQL that lost its lease on the job store, so that another
+  // coordinator may be running its jobs).
+  virtual absl::Status shutdown_reason() const = 0;
 };
 
 absl::StatusOr<std::unique_ptr<AvatarServer>> StartAvatarServer(const ServerOptions& options);

@@ -7,7 +7,9 @@
 
 #include <stdlib.h>
 
+#include <chrono>
 #include <filesystem>
+#include <future>
 
 #include "absl/strings/str_cat.h"
 #include "common/objstore/s3_object_store.h"
@@ -184,6 +186,38 @@ TEST(DistributedTest, CoordinatorAndWorkerOnS3AndPostgres) {
   EXPECT_TRUE(avatar.ok()) << avatar.status();
   EXPECT_TRUE(coordinator.ObjectKeys().empty());
   EXPECT_TRUE(worker.ObjectKeys().empty());
+}
+
+// One coordinator per schema: a second one is refused while the first runs, starts once the
+// first is gone, and a coordinator whose lease session breaks (the database restarted) stops
+// rather than risk running jobs another coordinator took over.
+TEST(DistributedTest, CoordinatorLeaseOnPostgres) {
+  absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
+  ASSERT_TRUE(pg.ok()) << pg.status();
+  ServerOptions o;
+  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
+  o.job_store_schema = "leased";
+  TempDir first_dir, second_dir;
+  o.data_dir = first_dir.path();
+  absl::StatusOr<std::unique_ptr<AvatarServer>> first = StartAvatarServer(o);
+  ASSERT_TRUE(first.ok()) << first.status();
+  o.data_dir = second_dir.path();
+  absl::StatusOr<std::unique_ptr<AvatarServer>> second = StartAvatarServer(o);
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition) << second.status();
+  EXPECT_NE(second.status().message().find("is held by \"avatard coordinator on"),
+            std::string::npos)
+      << second.status();
+  first->reset();  // shuts down and releases the lease
+  second = StartAvatarServer(o);
+  ASSERT_TRUE(second.ok()) << second.status();
+
+  ASSERT_TRUE((*pg)->Stop().ok());
+  auto stopped = std::async(std::launch::async, [&] { (*second)->Wait(); });
+  ASSERT_EQ(stopped.wait_for(std::chrono::seconds(20)), std::future_status::ready)
+      << "the coordinator kept running without its lease";
+  const absl::Status reason = (*second)->shutdown_reason();
+  EXPECT_EQ(reason.code(), absl::StatusCode::kUnavailable) << reason;
+  EXPECT_NE(reason.message().find("lost the coordinator's lease"), std::string::npos);
 }
 
 TEST(DistributedTest, JobStoreOptionIsChecked) {

@@ -1,0 +1,69 @@
+#include "common/postgres/pg_lease.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
+#include "common/util/status_macros.h"
+
+namespace avatar::pg {
+
+Lease::Lease(Conn conn, LeaseOptions options, std::function<void()> on_lost)
+    : conn_(std::move(conn)), options_(std::move(options)), on_lost_(std::move(on_lost)) {
+  watchdog_ = std::thread([this] { Watch(); });
+}
+
+Lease::~Lease() {
+  stop_.Notify();
+  if (watchdog_.joinable()) watchdog_.join();
+}
+
+void Lease::Watch() {
+  while (!stop_.WaitForNotificationWithTimeout(absl::Seconds(options_.check_interval_s))) {
+    Result r(PQexec(conn_.get(), "SELECT 1"));
+    if (!Ok(r)) {
+      if (on_lost_) on_lost_();
+      return;
+    }
+  }
+}
+
+absl::StatusOr<std::unique_ptr<Lease>> Lease::Acquire(const LeaseOptions& options,
+                                                      std::function<void()> on_lost) {
+  const std::string timeout = absl::StrCat(options.connect_timeout_s);
+  const char* keys[] = {"dbname", "connect_timeout", "application_name", nullptr};
+  const char* values[] = {options.conninfo.c_str(), timeout.c_str(), options.holder.c_str(),
+                          nullptr};
+  Conn c(PQconnectdbParams(keys, values, /*expand_dbname=*/1));
+  if (c == nullptr) return absl::ResourceExhaustedError("libpq could not allocate a connection");
+  if (PQstatus(c.get()) != CONNECTION_OK) {
+    return absl::UnavailableError(absl::StrCat("cannot take the lease \"", options.name, "\" on ",
+                                               Describe(c.get()), ": ",
+                                               PQerrorMessage(c.get())));
+  }
+  const char* params[] = {options.name.c_str()};
+  Result r(PQexecParams(c.get(), "SELECT pg_try_advisory_lock(hashtextextended($1, 0))", 1,
+                        nullptr, params, nullptr, nullptr, 0));
+  if (!Ok(r)) return PgStatus(c.get(), r, absl::StrCat("taking the lease \"", options.name, "\""));
+  if (std::string(PQgetvalue(r.get(), 0, 0)) != "t") {
+    // Who has it: the advisory lock's 64-bit key is (classid << 32) | objid in pg_locks.
+    Result who(PQexecParams(
+        c.get(),
+        "SELECT a.application_name, coalesce(host(a.client_addr), 'local'), a.backend_start"
+        " FROM pg_locks l JOIN pg_stat_activity a ON a.pid = l.pid"
+        " WHERE l.locktype = 'advisory' AND l.granted"
+        " AND ((l.classid::bigint << 32) | l.objid::bigint) = hashtextextended($1, 0)",
+        1, nullptr, params, nullptr, nullptr, 0));
+    std::string holder = "another session";
+    if (Ok(who) && PQntuples(who.get()) > 0) {
+      holder = absl::StrCat("\"", PQgetvalue(who.get(), 0, 0), "\" from ",
+                            PQgetvalue(who.get(), 0, 1), " since ", PQgetvalue(who.get(), 0, 2));
+    }
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the lease \"", options.name, "\" is held by ", holder, " on ", Describe(c.get()),
+        "; stop that process first (the lease is released when it exits)"));
+  }
+  return std::unique_ptr<Lease>(new Lease(std::move(c), options, std::move(on_lost)));
+}
+
+}  // namespace avatar::pg
