@@ -10,11 +10,13 @@ RUN scripts/setup && scripts/build -DAVATAR_BUILD_TESTS=OFF -DAVATAR_BUILD_BENCH
 FROM debian:12
 WORKDIR /opt/avatar
 COPY --from=build /src/scripts /opt/avatar/scripts
-# Runtime needs the same shared libraries (gRPC, OpenCV, libtorch, OIIO, dlib + its model).
+# The fetched assets first: setup's fetch_assets checks them (and fetches nothing again).
+COPY --from=build /src/third_party /opt/avatar/third_party
+# Runtime needs the same shared libraries (gRPC, OpenCV, libtorch, OIIO, dlib + its model,
+# libpq, libcurl).
 RUN scripts/setup
 COPY --from=build /src/build/services/avatard/avatard /usr/local/bin/avatard
 COPY --from=build /src/build/clients/avatarctl/avatarctl /usr/local/bin/avatarctl
-COPY --from=build /src/third_party /opt/avatar/third_party
 VOLUME /data
 EXPOSE 50051
 ENTRYPOINT ["/usr/local/bin/avatard", "--data_dir=/data"]
