@@ -12,5 +12,5 @@ avatar_test(texture_capture_test SRCS texture_capture_test.cc
 
 # Re-runs texture + export of a finished job with other texture options (evaluation tool).
 add_executable(appearance_eval appearance_eval_main.cc)
-target_link_libraries(appearance_eval PRIVATE avatar_appearance avatar_training avatar_objstore absl::flags
+target_link_libraries(appearance_eval PRIVATE avatar_appearance avatar_training avatar_retrain_flags avatar_objstore absl::flags
                       absl::flags_parse)

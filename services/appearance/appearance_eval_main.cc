@@ -31,6 +31,7 @@
 #include "services/appearance/avatar_head.h"
 #include "services/appearance/evaluation.h"
 #include "services/stage/stage_io.h"
+#include "services/training/retrain_flags.h"
 #include "services/training/training_stages.h"
 
 ABSL_FLAG(std::string, data_dir, "", "data dir of the server that ran the job");
@@ -42,14 +43,6 @@ ABSL_FLAG(int, texture_size, 0, "override the texture size");
 ABSL_FLAG(int, face_views, 0, "override the number of deepfake views");
 ABSL_FLAG(double, max_radius_texels, 0, "override the gathering radius cap");
 ABSL_FLAG(int, gather_k, 0, "override the photons gathered per texel");
-ABSL_FLAG(int, retrain_steps, 0,
-          "> 0: first re-train the deepfake from scratch for this many steps (under "
-          "eval-<tag>/train/, no wall cap) and texture with it instead of the job's");
-ABSL_FLAG(double, train_learning_rate, -1, "with --retrain_steps: Adam learning rate");
-ABSL_FLAG(double, train_priority_weight, -1,
-          "with --retrain_steps: weight of the eyes-and-mouth priority L1");
-ABSL_FLAG(double, train_dssim_weight, -1, "with --retrain_steps: DSSIM weight of the reconstruction");
-ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
 ABSL_FLAG(std::string, train_model, "",
           "texture with this deepfake model (object key) instead of the job's");
 ABSL_FLAG(bool, deepfake_reference, false,
@@ -135,12 +128,7 @@ absl::Status Run() {
     options.texture.gather.max_radius_texels = static_cast<float>(absl::GetFlag(FLAGS_max_radius_texels));
   }
 
-  RetrainSettings retrain;
-  retrain.steps = absl::GetFlag(FLAGS_retrain_steps);
-  retrain.learning_rate = absl::GetFlag(FLAGS_train_learning_rate);
-  retrain.priority_weight = absl::GetFlag(FLAGS_train_priority_weight);
-  retrain.dssim_weight = absl::GetFlag(FLAGS_train_dssim_weight);
-  retrain.batch_size = absl::GetFlag(FLAGS_train_batch_size);
+  const RetrainSettings retrain = RetrainSettingsFromFlags();
   ASSIGN_OR_RETURN(const TrainingStageOptions train_options, RetrainOptions(retrain));
 
   // The stage inputs as the coordinator passes them, from the storage layout.

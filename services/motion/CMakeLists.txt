@@ -23,5 +23,5 @@ avatar_benchmark(regress_chain_bench SRCS regress_chain_bench.cc DEPS avatar_mot
 
 # Re-runs regress + solve of a finished regressor job with other regressor options.
 add_executable(motion_rerun motion_rerun_main.cc)
-target_link_libraries(motion_rerun PRIVATE avatar_motion avatar_motion_fit_flags avatar_training absl::flags
+target_link_libraries(motion_rerun PRIVATE avatar_motion avatar_motion_fit_flags avatar_training avatar_retrain_flags absl::flags
                       absl::flags_parse)

@@ -42,6 +42,7 @@
 #include "services/motion/motion_stages.h"
 #include "services/motion/regress_data.h"
 #include "services/stage/stage_io.h"
+#include "services/training/retrain_flags.h"
 #include "services/training/training_stages.h"
 
 ABSL_FLAG(std::string, data_dir, "", "the embedded server's data directory (required)");
@@ -79,14 +80,6 @@ ABSL_FLAG(bool, probe_embeddings, false,
           "instead of re-running: print how much of each label a linear model reads from the "
           "synthetic set's embeddings, single pass E(I) and the regressor's E(D_S(E(I))) "
           "(held-out ridge R^2), after the retraining if any, and stop");
-ABSL_FLAG(int, retrain_steps, 0,
-          "> 0: first retrain the segmentation deepfake from scratch for this many steps (under "
-          "rerun-<tag>/train/, no wall cap) and use it instead of the job's");
-ABSL_FLAG(double, train_learning_rate, -1, "with --retrain_steps: Adam learning rate");
-ABSL_FLAG(double, train_dssim_weight, -1, "with --retrain_steps: DSSIM weight of the reconstruction");
-ABSL_FLAG(double, train_priority_weight, -1,
-          "with --retrain_steps: weight of the eyes-and-mouth priority L1");
-ABSL_FLAG(int, train_batch_size, -1, "with --retrain_steps: batch per side");
 ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
@@ -175,12 +168,7 @@ absl::Status Run() {
   if (data_dir.empty() || job.empty() || (out_path.empty() && !absl::GetFlag(FLAGS_probe_embeddings))) {
     return absl::InvalidArgumentError("--data_dir, --job and --out (or --probe_embeddings) are required");
   }
-  RetrainSettings retrain;
-  retrain.steps = absl::GetFlag(FLAGS_retrain_steps);
-  retrain.learning_rate = absl::GetFlag(FLAGS_train_learning_rate);
-  retrain.priority_weight = absl::GetFlag(FLAGS_train_priority_weight);
-  retrain.dssim_weight = absl::GetFlag(FLAGS_train_dssim_weight);
-  retrain.batch_size = absl::GetFlag(FLAGS_train_batch_size);
+  const RetrainSettings retrain = RetrainSettingsFromFlags();
   ASSIGN_OR_RETURN(const TrainingStageOptions train_options, RetrainOptions(retrain));
   FsObjectStoreOptions fo;
   fo.root = data_dir + "/objects";
