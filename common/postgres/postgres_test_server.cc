@@ -51,7 +51,10 @@ absl::StatusOr<std::string> FindBindir() {
 absl::StatusOr<std::unique_ptr<PostgresTestServer>> PostgresTestServer::Start() {
   std::unique_ptr<PostgresTestServer> s(new PostgresTestServer());
   ASSIGN_OR_RETURN(s->bindir_, FindBindir());
-  std::string pattern = (fs::temp_directory_path() / "avatar_pg_XXXXXX").string();
+  // As root the server runs as `postgres`, which must reach the data directory: /tmp, not a
+  // $TMPDIR that may sit below root's own 0700 home.
+  const fs::path base = ::geteuid() == 0 ? fs::path("/tmp") : fs::temp_directory_path();
+  std::string pattern = (base / "avatar_pg_XXXXXX").string();
   if (::mkdtemp(pattern.data()) == nullptr) return absl::InternalError("mkdtemp failed");
   s->root_ = pattern;
   ::chmod(s->root_.c_str(), 0755);
