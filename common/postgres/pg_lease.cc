@@ -31,9 +31,14 @@ void Lease::Watch() {
 absl::StatusOr<std::unique_ptr<Lease>> Lease::Acquire(const LeaseOptions& options,
                                                       std::function<void()> on_lost) {
   const std::string timeout = absl::StrCat(options.connect_timeout_s);
-  const char* keys[] = {"dbname", "connect_timeout", "application_name", nullptr};
+  // Short TCP keepalives and a user timeout: over a silent network partition the holder
+  // notices within ~10 s that its pings go unanswered, long before the server (on its own,
+  // slower keepalives) drops the session and frees the lock for someone else.
+  const char* keys[] = {"dbname",          "connect_timeout",     "application_name",
+                        "keepalives",      "keepalives_idle",     "keepalives_interval",
+                        "keepalives_count", "tcp_user_timeout",   nullptr};
   const char* values[] = {options.conninfo.c_str(), timeout.c_str(), options.holder.c_str(),
-                          nullptr};
+                          "1", "5", "2", "3", "10000", nullptr};
   Conn c(PQconnectdbParams(keys, values, /*expand_dbname=*/1));
   if (c == nullptr) return absl::ResourceExhaustedError("libpq could not allocate a connection");
   if (PQstatus(c.get()) != CONNECTION_OK) {

@@ -214,6 +214,7 @@ struct S3Client::Call {
   std::string payload_sha256 = kEmptySha256;
   Body* body = nullptr;
   std::string range;  // "bytes=a-b" or ""
+  long* http_code = nullptr;  // if set, receives the response's HTTP status
 };
 
 namespace {
@@ -297,6 +298,7 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
   }
   long http = 0;
   curl_easy_getinfo(h, CURLINFO_RESPONSE_CODE, &http);
+  if (call.http_code != nullptr) *call.http_code = http;
   return HttpStatus(http, *response_body, what);
 }
 
@@ -344,9 +346,19 @@ absl::StatusOr<std::string> S3Client::Get(absl::string_view key, int64_t offset,
     call.range = length > 0 ? absl::StrCat("bytes=", offset, "-", offset + length - 1)
                             : absl::StrCat("bytes=", offset, "-");
   }
+  long http = 0;
+  call.http_code = &http;
   std::string body;
   absl::Status s = Run(call, &body, absl::StrCat("getting ", key));
   if (!s.ok()) return s;
+  // 200 to a ranged GET: a server that ignores Range sent the whole object.
+  if (!call.range.empty() && http == 200) {
+    if (offset > static_cast<int64_t>(body.size())) {
+      return absl::OutOfRangeError(absl::StrCat("getting ", key, ": offset ", offset,
+                                                " is past its ", body.size(), " bytes"));
+    }
+    body = length < 0 ? body.substr(offset) : body.substr(offset, length);
+  }
   return body;
 }
 

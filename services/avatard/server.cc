@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <atomic>
 #include <filesystem>
 
 #include <grpcpp/grpcpp.h>
@@ -10,10 +11,10 @@
 #include "absl/strings/strip.h"
 #include "absl/synchronization/notification.h"
 #include "common/jobstore/postgres_job_store.h"
-#include "common/objstore/s3_object_store.h"
-#include "common/postgres/pg_lease.h"
 #include "common/jobstore/sqlite_job_store.h"
 #include "common/objstore/fs_object_store.h"
+#include "common/objstore/s3_object_store.h"
+#include "common/postgres/pg_lease.h"
 #include "common/rpc/auth.h"
 #include "common/rpc/server_util.h"
 #include "common/util/status_macros.h"
@@ -53,7 +54,6 @@ absl::StatusOr<std::unique_ptr<ObjectStore>> OpenS3Store(const ServerOptions& o)
   return OpenS3ObjectStore(so);
 }
 
-
 bool IsWorkerMode(const std::string& mode, WorkerType* type) {
   return ParseWorkerType(mode, type);
 }
@@ -80,6 +80,19 @@ class ServerImpl : public AvatarServer {
   }
 
   void Wait() override { done_.WaitForNotification(); }
+
+  // The lease watchdog's callback: record why, and stop once Init is done (Init itself
+  // fails if it sees the reason first).
+  void LeaseLost() {
+    {
+      absl::MutexLock lock(&reason_mu_);
+      shutdown_reason_ = absl::UnavailableError(
+          "lost the coordinator's lease on the PostgreSQL job store (its session broke); "
+          "stopped so that no two coordinators run the same jobs. Restart it once the "
+          "database is reachable");
+    }
+    if (initialized_) Shutdown();
+  }
 
   absl::Status shutdown_reason() const override {
     absl::MutexLock lock(&reason_mu_);
@@ -170,16 +183,7 @@ class ServerImpl : public AvatarServer {
         char host[256] = {0};
         ::gethostname(host, sizeof(host) - 1);
         lease.holder = absl::StrCat("avatard coordinator on ", host, " pid ", ::getpid());
-        ASSIGN_OR_RETURN(lease_, pg::Lease::Acquire(lease, [this] {
-                           {
-                             absl::MutexLock lock(&reason_mu_);
-                             shutdown_reason_ = absl::UnavailableError(
-                                 "lost the coordinator's lease on the PostgreSQL job store (its "
-                                 "session broke); stopped so that no two coordinators run the "
-                                 "same jobs. Restart it once the database is reachable");
-                           }
-                           Shutdown();
-                         }));
+        ASSIGN_OR_RETURN(lease_, pg::Lease::Acquire(lease, [this] { LeaseLost(); }));
       }
       if (o.job_store.empty()) {
         SqliteJobStoreOptions js;
@@ -246,7 +250,9 @@ class ServerImpl : public AvatarServer {
       }
       RETURN_IF_ERROR(coordinator_->Start());
     }
-    return absl::OkStatus();
+    // A lease lost while starting fails the start; after this, LeaseLost shuts down.
+    initialized_ = true;
+    return shutdown_reason();
   }
 
  private:
@@ -254,6 +260,7 @@ class ServerImpl : public AvatarServer {
   std::unique_ptr<pg::Lease> lease_;
   mutable absl::Mutex reason_mu_;
   absl::Status shutdown_reason_ ABSL_GUARDED_BY(reason_mu_);
+  std::atomic<bool> initialized_{false};
   absl::Mutex mu_;
   bool shut_down_ = false;
   absl::Notification done_;
