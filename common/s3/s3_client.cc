@@ -71,6 +71,18 @@ size_t ReadBody(char* out, size_t size, size_t n, void* user) {
   return k;
 }
 
+// curl rewinds the body when it must resend it (a reused connection that turned out closed).
+int SeekBody(void* user, curl_off_t offset, int origin) {
+  Body* b = static_cast<Body*>(user);
+  if (origin != SEEK_SET || offset < 0 || offset > b->size) return CURL_SEEKFUNC_FAIL;
+  if (b->file != nullptr) {
+    return std::fseek(b->file, static_cast<long>(offset), SEEK_SET) == 0 ? CURL_SEEKFUNC_OK
+                                                                          : CURL_SEEKFUNC_FAIL;
+  }
+  b->sent = offset;
+  return CURL_SEEKFUNC_OK;
+}
+
 size_t WriteBody(char* in, size_t size, size_t n, void* user) {
   static_cast<std::string*>(user)->append(in, size * n);
   return size * n;
@@ -281,6 +293,8 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
     curl_easy_setopt(h, CURLOPT_UPLOAD, 1L);
     curl_easy_setopt(h, CURLOPT_READFUNCTION, ReadBody);
     curl_easy_setopt(h, CURLOPT_READDATA, call.body);
+    curl_easy_setopt(h, CURLOPT_SEEKFUNCTION, SeekBody);
+    curl_easy_setopt(h, CURLOPT_SEEKDATA, call.body);
     curl_easy_setopt(h, CURLOPT_INFILESIZE_LARGE,
                      static_cast<curl_off_t>(call.body ? call.body->size : 0));
   } else if (call.method == "DELETE") {
