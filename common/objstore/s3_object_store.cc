@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdio>
 #include <filesystem>
 #include <optional>
@@ -311,9 +312,22 @@ class S3ObjectStore : public ObjectStore {
         /*retry_read=*/true);
   }
 
+  // After a commit or delete: a garbage pass at most once a second (every time when
+  // retention is shorter), so a burst of small writes does not pay a catalog query each.
+  void CollectGarbage() {
+    const int64_t now = NowMicros();
+    const int64_t every = std::min<int64_t>(
+        1'000'000, static_cast<int64_t>(options_.retain_replaced_s * 1e6));
+    int64_t last = last_garbage_pass_us_.load();
+    if (now - last < every || !last_garbage_pass_us_.compare_exchange_strong(last, now)) {
+      return;
+    }
+    DeleteRetiredBlobs();
+  }
+
   // Deletes up to kGarbagePerPass blobs whose retention ended. Best effort: what fails now is
   // tried again by a later pass.
-  void CollectGarbage() {
+  void DeleteRetiredBlobs() {
     absl::StatusOr<std::vector<std::string>> due =
         catalog_->With([&](PGconn* c) -> absl::StatusOr<std::vector<std::string>> {
           Result r = pg::Exec(c, "due", {I(NowMicros()), I(kGarbagePerPass)});
@@ -338,6 +352,7 @@ class S3ObjectStore : public ObjectStore {
   const S3ObjectStoreOptions options_;
   std::unique_ptr<s3::S3Client> s3_;
   std::unique_ptr<pg::Pool> catalog_;
+  std::atomic<int64_t> last_garbage_pass_us_{0};
 };
 
 absl::Status S3Writer::Append(absl::string_view data) {
