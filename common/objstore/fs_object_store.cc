@@ -41,9 +41,7 @@ using objstore_internal::UniqueFd;
 // re-creating it and retrying a few times always converges in practice.
 constexpr int kMaxPlaceAttempts = 4;
 
-absl::Status NotFound(absl::string_view key) {
-  return absl::NotFoundError(absl::StrCat("object \"", key, "\" not found"));
-}
+absl::Status NotFound(absl::string_view key) { return ObjectNotFoundError(key); }
 
 ObjectInfo InfoFromMeta(absl::string_view key, const FileMeta& meta) {
   ObjectInfo info;

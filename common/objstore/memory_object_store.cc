@@ -172,9 +172,7 @@ class MemoryObjectStore : public ObjectStore {
   }
 
  private:
-  static absl::Status NotFound(absl::string_view key) {
-    return absl::NotFoundError(absl::StrCat("object \"", key, "\" not found"));
-  }
+  static absl::Status NotFound(absl::string_view key) { return ObjectNotFoundError(key); }
 
   std::shared_ptr<MemState> state_;
 };

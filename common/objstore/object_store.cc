@@ -98,6 +98,10 @@ absl::Status ValidateKey(absl::string_view key) {
   return absl::OkStatus();
 }
 
+absl::Status ObjectNotFoundError(absl::string_view key) {
+  return absl::NotFoundError(absl::StrCat("object \"", key, "\" not found"));
+}
+
 absl::Status ValidateByteRange(const ByteRange& range) {
   if (range.offset < 0) {
     return absl::InvalidArgumentError(

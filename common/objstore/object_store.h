@@ -100,6 +100,9 @@ absl::Status ValidateKey(absl::string_view key);
 absl::Status CheckGenerationMatch(absl::string_view key, int64_t current_generation,
                                   const WriteOptions& options);
 
+// NOT_FOUND naming the key, as every backend reports a missing object.
+absl::Status ObjectNotFoundError(absl::string_view key);
+
 // NewReader's range checks, shared so every backend answers alike: INVALID_ARGUMENT for a
 // negative offset; for an object of `size` bytes, OUT_OF_RANGE if the offset is past its
 // end, else the range's end clipped to the object.

@@ -80,9 +80,7 @@ struct Entry {
   std::string blob;
 };
 
-absl::Status NotFound(absl::string_view key) {
-  return absl::NotFoundError(absl::StrCat("object \"", key, "\" not found"));
-}
+absl::Status NotFound(absl::string_view key) { return ObjectNotFoundError(key); }
 
 int64_t NowMicros() { return absl::ToUnixMicros(absl::Now()); }
 
