@@ -74,6 +74,18 @@ std::vector<pg::Statement> CatalogStatements() {
   };
 }
 
+// generation, size, sha256, updated_us: the catalog columns from `first` on, in that order
+// (the "stat" and "list" statements).
+ObjectInfo ReadInfo(const PGresult* r, int row, std::string key, int first) {
+  ObjectInfo info;
+  info.key = std::move(key);
+  info.generation = pg::Int64(r, row, first);
+  info.size = pg::Int64(r, row, first + 1);
+  info.sha256 = pg::Bytes(r, row, first + 2);
+  info.updated = absl::FromUnixMicros(pg::Int64(r, row, first + 3));
+  return info;
+}
+
 // One catalog row.
 struct Entry {
   ObjectInfo info;
@@ -198,13 +210,7 @@ class S3ObjectStore : public ObjectStore {
           if (!pg::Ok(r)) return pg::PgStatus(c, r, "object catalog: listing");
           ListResult out;
           for (int row = 0; row < PQntuples(r.get()); ++row) {
-            ObjectInfo info;
-            info.key = pg::Bytes(r.get(), row, 0);
-            info.generation = pg::Int64(r.get(), row, 1);
-            info.size = pg::Int64(r.get(), row, 2);
-            info.sha256 = pg::Bytes(r.get(), row, 3);
-            info.updated = absl::FromUnixMicros(pg::Int64(r.get(), row, 4));
-            out.objects.push_back(std::move(info));
+            out.objects.push_back(ReadInfo(r.get(), row, pg::Bytes(r.get(), row, 0), 1));
           }
           if (static_cast<int>(out.objects.size()) > page_size) {
             out.objects.resize(page_size);
@@ -279,11 +285,7 @@ class S3ObjectStore : public ObjectStore {
     if (!pg::Ok(r)) return pg::PgStatus(c, r, absl::StrCat("object catalog: reading ", key));
     if (PQntuples(r.get()) == 0) return std::optional<Entry>();
     Entry e;
-    e.info.key = std::string(key);
-    e.info.generation = pg::Int64(r.get(), 0, 0);
-    e.info.size = pg::Int64(r.get(), 0, 1);
-    e.info.sha256 = pg::Bytes(r.get(), 0, 2);
-    e.info.updated = absl::FromUnixMicros(pg::Int64(r.get(), 0, 3));
+    e.info = ReadInfo(r.get(), 0, std::string(key), 0);
     e.blob = pg::Bytes(r.get(), 0, 4);
     return std::optional<Entry>(std::move(e));
   }
