@@ -3,6 +3,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/deepfake/networks.h"
 #include "common/deepfake/ops.h"
+#include "common/deepfake/quantized.h"
 #include "common/deepfake/trainer.h"
 #include "common/util/status_macros.h"
 
@@ -10,8 +11,16 @@ namespace avatar::deepfake {
 
 struct DeepfakeModel::Impl {
   explicit Impl(const ModelOptions& m) : nets(m) {}
+  // Shares `shared`'s modules (the int8 copy).
+  explicit Impl(const Networks& shared) : nets(shared) {}
   Networks nets;
   int num_threads = 0;
+  std::unique_ptr<const QuantizedNetworks> int8;  // set on an int8 copy
+
+  torch::Tensor RunDecoder(bool to_a, const torch::Tensor& z) {
+    if (int8 != nullptr) return int8->Decode(to_a, z);
+    return (to_a ? nets.decoder_a : nets.decoder_b)->forward(z);
+  }
 
   absl::StatusOr<std::vector<cv::Mat>> Decode(bool to_a, const Latents& z, int batch) {
     if (z.cols() != nets.options.latent_dim) {
@@ -23,13 +32,12 @@ struct DeepfakeModel::Impl {
     RETURN_IF_ERROR(TorchCall("deepfake decode", [&] {
       SetTorchThreads(num_threads);
       torch::NoGradGuard no_grad;
-      Decoder& dec = to_a ? nets.decoder_a : nets.decoder_b;
       for (int64_t i = 0; i < z.rows(); i += batch) {
         const int64_t n = std::min<int64_t>(batch, z.rows() - i);
         const torch::Tensor t =
             torch::from_blob(const_cast<float*>(z.data() + i * z.cols()), {n, z.cols()},
                              torch::kFloat);
-        for (cv::Mat& m : TensorToImages(dec->forward(t))) out.push_back(m);
+        for (cv::Mat& m : TensorToImages(RunDecoder(to_a, t))) out.push_back(m);
       }
     }));
     return out;
@@ -42,7 +50,8 @@ struct DeepfakeModel::Impl {
     ASSIGN_OR_RETURN(torch::Tensor u8, ImagesToTensor(chunk, nets.options.resolution, "image"));
     torch::Tensor z;
     RETURN_IF_ERROR(TorchCall("deepfake encode", [&] {
-      z = nets.encoder->forward(u8.to(torch::kFloat).div_(255));
+      const torch::Tensor x = u8.to(torch::kFloat).div_(255);
+      z = int8 != nullptr ? int8->Encode(x) : EncodeForInference(*nets.encoder, x);
     }));
     return z;
   }
@@ -57,7 +66,7 @@ struct DeepfakeModel::Impl {
       ASSIGN_OR_RETURN(torch::Tensor z,
                        EncodeBatch(images, i, std::min(images.size(), i + batch)));
       RETURN_IF_ERROR(TorchCall("deepfake decode", [&] {
-        for (cv::Mat& m : TensorToImages((to_a ? nets.decoder_a : nets.decoder_b)->forward(z))) {
+        for (cv::Mat& m : TensorToImages(RunDecoder(to_a, z))) {
           out.push_back(m);
         }
       }));
@@ -101,6 +110,47 @@ absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::Load(ObjectStore& 
 }
 
 const ModelOptions& DeepfakeModel::options() const { return impl_->nets.options; }
+
+bool DeepfakeModel::is_int8() const { return impl_->int8 != nullptr; }
+
+absl::StatusOr<std::string> DeepfakeModel::Int8Calibration() const {
+  if (!is_int8()) return absl::FailedPreconditionError("the model is not int8");
+  return impl_->int8->Calibration();
+}
+
+absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::Int8FromCalibration(
+    const std::string& calibration) const {
+  if (is_int8()) return absl::FailedPreconditionError("the model is already int8");
+  return WithInt8([&] { return QuantizedNetworks::FromCalibration(impl_->nets, calibration); });
+}
+
+absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::WithInt8(
+    const std::function<absl::StatusOr<std::unique_ptr<QuantizedNetworks>>()>& make) const {
+  auto impl = std::make_unique<Impl>(impl_->nets);
+  impl->num_threads = impl_->num_threads;
+  absl::StatusOr<std::unique_ptr<QuantizedNetworks>> q;
+  RETURN_IF_ERROR(TorchCall("int8 calibration", [&] {
+    SetTorchThreads(impl_->num_threads);
+    q = make();
+  }));
+  if (!q.ok()) return q.status();
+  impl->int8 = *std::move(q);
+  return std::unique_ptr<DeepfakeModel>(new DeepfakeModel(std::move(impl)));
+}
+
+absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::Int8(
+    const std::vector<cv::Mat>& calibration, const Int8Options& options) const {
+  if (is_int8()) return absl::FailedPreconditionError("the model is already int8");
+  if (calibration.empty()) {
+    return absl::InvalidArgumentError("int8 calibration needs at least one image");
+  }
+  RETURN_IF_ERROR(options.Validate());
+  ASSIGN_OR_RETURN(torch::Tensor u8, ImagesToTensor(calibration, impl_->nets.options.resolution,
+                                                    "calibration image"));
+  return WithInt8([&] {
+    return QuantizedNetworks::Calibrate(impl_->nets, u8.to(torch::kFloat).div_(255), options);
+  });
+}
 
 absl::StatusOr<Latents> DeepfakeModel::Encode(const std::vector<cv::Mat>& images,
                                               int batch_size) const {

@@ -4,6 +4,7 @@
 #ifndef AVATAR_COMMON_DEEPFAKE_MODEL_H_
 #define AVATAR_COMMON_DEEPFAKE_MODEL_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -20,6 +21,8 @@ namespace avatar::deepfake {
 // Latent codes, one row per image (latent_dim columns).
 using Latents = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+class QuantizedNetworks;  // quantized.h
+
 class DeepfakeModel {
  public:
   // From Trainer::ExportModel() or Trainer::SaveCheckpoint() bytes (optimiser state is
@@ -33,6 +36,23 @@ class DeepfakeModel {
   ~DeepfakeModel();
 
   const ModelOptions& options() const;
+
+  // An int8 copy of this model (quantized.h): the same interface, with E's, D_A's and D_B's
+  // convolutions in int8 through libtorch's oneDNN engine, their activation ranges
+  // calibrated on `calibration` (images like those it will be given, any size; e.g. the
+  // frames of the clip). The two models share the float weights; this one is unchanged.
+  // FAILED_PRECONDITION where libtorch has no oneDNN quantised engine.
+  absl::StatusOr<std::unique_ptr<DeepfakeModel>> Int8(const std::vector<cv::Mat>& calibration,
+                                                      const Int8Options& options = {}) const;
+  // The int8 copy's calibration (activation ranges, options) as JSON, and the same int8
+  // model rebuilt from it, in another process (the regress stage stores it so the solve
+  // stage runs the regressor on the embeddings it was trained on). Int8Calibration:
+  // FAILED_PRECONDITION on a float model; Int8FromCalibration: INVALID_ARGUMENT if the text
+  // is not a calibration of this architecture.
+  absl::StatusOr<std::string> Int8Calibration() const;
+  absl::StatusOr<std::unique_ptr<DeepfakeModel>> Int8FromCalibration(
+      const std::string& calibration) const;
+  bool is_int8() const;
 
   // Images: 8-bit BGR/gray/BGRA or float BGR in [0,1], any size (resized to the model's
   // resolution). Outputs are 8-bit BGR at the model's resolution. Work is split into
@@ -50,6 +70,10 @@ class DeepfakeModel {
  private:
   struct Impl;
   explicit DeepfakeModel(std::unique_ptr<Impl> impl);
+  // A copy sharing the float weights, with the int8 networks `make` builds.
+  absl::StatusOr<std::unique_ptr<DeepfakeModel>> WithInt8(
+      const std::function<absl::StatusOr<std::unique_ptr<QuantizedNetworks>>()>& make)
+      const;
   std::unique_ptr<Impl> impl_;
 };
 

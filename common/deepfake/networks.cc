@@ -55,7 +55,7 @@ EncoderImpl::EncoderImpl(const ModelOptions& m) {
 
 torch::Tensor EncoderImpl::forward(torch::Tensor x, const Interrupter& stop) {
   for (auto& conv : convs_) {
-    x = Lrelu(conv->forward(x), 0.1);
+    x = Lrelu(conv->forward(x), kEncoderSlope);
     stop.Point(x);
   }
   return fc_->forward(x.flatten(1));
@@ -67,8 +67,8 @@ ResBlockImpl::ResBlockImpl(int c) {
 }
 
 torch::Tensor ResBlockImpl::forward(torch::Tensor x) {
-  torch::Tensor y = c2_->forward(Lrelu(c1_->forward(x), 0.2));
-  return Lrelu(x + y, 0.2);
+  torch::Tensor y = c2_->forward(Lrelu(c1_->forward(x), kResBlockSlope));
+  return Lrelu(x + y, kResBlockSlope);
 }
 
 DecoderImpl::DecoderImpl(const ModelOptions& m) {
@@ -91,7 +91,7 @@ DecoderImpl::DecoderImpl(const ModelOptions& m) {
 torch::Tensor DecoderImpl::forward(torch::Tensor z, const Interrupter& stop) {
   torch::Tensor x = fc_->forward(z).view({-1, c0_, side0_, side0_});
   for (size_t j = 0; j < ups_.size(); ++j) {
-    x = torch::pixel_shuffle(Lrelu(ups_[j]->forward(x), 0.1), 2);
+    x = torch::pixel_shuffle(Lrelu(ups_[j]->forward(x), kUpscaleSlope), 2);
     stop.Point(x);
     if (!res_.empty()) {
       x = res_[j]->forward(x);
@@ -99,7 +99,7 @@ torch::Tensor DecoderImpl::forward(torch::Tensor z, const Interrupter& stop) {
     }
   }
   // Linear output around mid-grey; consumers clamp to [0, 1] (see networks.h for why).
-  return out_->forward(x) + 0.5;
+  return out_->forward(x) + kDecoderOffset;
 }
 
 ImageDiscImpl::ImageDiscImpl(const ModelOptions& m) {

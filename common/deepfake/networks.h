@@ -55,10 +55,23 @@ class Interrupter {
   const CancelToken* token_;
 };
 
+// LeakyReLU slopes: after each encoder conv, after each decoder upscale conv, and inside
+// and after each residual block. The float forwards and the int8 path both use these.
+inline constexpr double kEncoderSlope = 0.1;
+inline constexpr double kUpscaleSlope = 0.1;
+inline constexpr double kResBlockSlope = 0.2;
+// The decoders' linear output is centred on mid-grey: out(x) + kDecoderOffset.
+inline constexpr double kDecoderOffset = 0.5;
+
 class EncoderImpl : public torch::nn::Module {
  public:
   explicit EncoderImpl(const ModelOptions& m);
   torch::Tensor forward(torch::Tensor x, const Interrupter& stop = Interrupter());
+
+  // The layers (holders share the modules), for int8 inference (quantized.h), which walks
+  // them in forward's order.
+  const std::vector<torch::nn::Conv2d>& convs() const { return convs_; }
+  torch::nn::Linear fc() const { return fc_; }
 
  private:
   std::vector<torch::nn::Conv2d> convs_;
@@ -71,6 +84,9 @@ class ResBlockImpl : public torch::nn::Module {
   explicit ResBlockImpl(int channels);
   torch::Tensor forward(torch::Tensor x);
 
+  torch::nn::Conv2d c1() const { return c1_; }
+  torch::nn::Conv2d c2() const { return c2_; }
+
  private:
   torch::nn::Conv2d c1_{nullptr}, c2_{nullptr};
 };
@@ -80,6 +96,14 @@ class DecoderImpl : public torch::nn::Module {
  public:
   explicit DecoderImpl(const ModelOptions& m);
   torch::Tensor forward(torch::Tensor z, const Interrupter& stop = Interrupter());
+
+  // The layers and the fc output's shape, for int8 inference (quantized.h).
+  int c0() const { return c0_; }
+  int side0() const { return side0_; }
+  torch::nn::Linear fc() const { return fc_; }
+  const std::vector<torch::nn::Conv2d>& ups() const { return ups_; }
+  const std::vector<ResBlock>& res() const { return res_; }
+  torch::nn::Conv2d out() const { return out_; }
 
  private:
   int c0_, side0_;

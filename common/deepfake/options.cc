@@ -71,6 +71,17 @@ int ModelOptions::Stages() const {
 
 int ModelOptions::BottleneckSide() const { return resolution >> Stages(); }
 
+absl::Status Int8Options::Validate() const {
+  if (!(range_percentile > 50 && range_percentile <= 100)) {
+    return Invalid(absl::StrCat("range_percentile must be in (50, 100], got ", range_percentile));
+  }
+  if (max_calibration_images < 1) {
+    return Invalid(absl::StrCat("max_calibration_images must be >= 1, got ",
+                                max_calibration_images));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status ModelOptions::Validate() const {
   if (resolution < 32 || resolution > 512 || resolution % 16 != 0) {
     return Invalid(absl::StrCat("resolution must be a multiple of 16 in [32, 512] (64, 128, "

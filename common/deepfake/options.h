@@ -40,6 +40,28 @@ struct ModelOptions {
   int BottleneckSide() const;
 };
 
+// Int8 inference of a trained model (DeepfakeModel::Int8, quantized.h).
+struct Int8Options {
+  // Activations use 7 of the 8 bits (and the first encoder convolution, whose 8-bit input
+  // is exact, 7-bit weights), so that the u8 x s8 pair sums of AVX2's int8 multiply
+  // (vpmaddubsw, 16-bit) cannot saturate. CPUs with VNNI would not need it.
+  bool reduce_range = true;
+  // The decoders run in int8 always; the encoder only when this is set. Its latents feed
+  // the regressor directly, and in int8 they cost it jawOpen 0.0546 -> 0.089 on a tracked
+  // clip, against 0.0597 with the decoders alone (docs/PERFORMANCE.md, session 16), for
+  // 0.78 of the chain's 5.55 GFLOP per 128² frame.
+  bool quantize_encoder = false;
+  // Each activation's range: its [100 - p, p] percentiles per calibration batch, widened
+  // over the batches (100: min and max). Values beyond it clamp. Clipping lost accuracy on
+  // the tracked clips (jawOpen 0.089 at 100, 0.105 at 99.99, 0.179 at 99.9): the
+  // largest activations carry what the regressor reads.
+  double range_percentile = 100;
+  // Calibration images used, evenly spaced over the set given.
+  int max_calibration_images = 128;
+
+  absl::Status Validate() const;
+};
+
 // Norm ||.|| of the GAN terms, over discriminator outputs in (0, 1) (sigmoid).
 enum class GanNorm {
   kL1,  // mean |x|: the formula of METHOD.md §3 literally.
