@@ -47,8 +47,9 @@ struct Int8Options {
   // (vpmaddubsw, 16-bit) cannot saturate. CPUs with VNNI would not need it.
   bool reduce_range = true;
   // The decoders run in int8 always; the encoder only when this is set. Its latents feed
-  // the regressor directly, and in int8 they cost it jawOpen 0.0546 -> 0.089 on a tracked
-  // clip, against 0.0597 with the decoders alone (docs/PERFORMANCE.md, session 16), for
+  // the regressor directly: with a regressor trained on the int8 chain, the held-out
+  // frames' jawOpen error of two tracked clips was 0.095 / 0.109 with the encoder in int8
+  // against 0.042 / 0.069 with the decoders alone (docs/PERFORMANCE.md, session 16), for
   // 0.78 of the chain's 5.55 GFLOP per 128² frame.
   bool quantize_encoder = false;
   // Each activation's range: its [100 - p, p] percentiles per calibration batch, widened

@@ -2,6 +2,7 @@
 
 #include <thread>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "common/rpc/grpc_status.h"
@@ -333,6 +334,12 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
     return absl::InvalidArgumentError(absl::StrCat(
         "inverse_rendering_landmark_weight must be -1 (off), 0 (default) or in (0, 10000], got ",
         irw));
+  }
+  const std::string& precision = request.options().regressor_precision();
+  if (!precision.empty() && precision != "float" && precision != "int8") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "regressor_precision must be \"\" (default), \"float\" or \"int8\", got \"",
+        absl::CEscape(precision.substr(0, 32)), "\""));
   }
   v1::JobRecordData data;
   v1::Job* job = data.mutable_job();

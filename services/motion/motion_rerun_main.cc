@@ -80,6 +80,17 @@ ABSL_FLAG(bool, probe_embeddings, false,
           "instead of re-running: print how much of each label a linear model reads from the "
           "synthetic set's embeddings, single pass E(I) and the regressor's E(D_S(E(I))) "
           "(held-out ridge R^2), after the retraining if any, and stop");
+ABSL_FLAG(bool, regressor_int8, avatar::MotionStageOptions{}.regressor_int8,
+          "train and run the regressor on the int8 chain (MotionStageOptions::regressor_int8)");
+ABSL_FLAG(bool, int8_encoder, avatar::deepfake::Int8Options{}.quantize_encoder,
+          "int8: the encoder too (deepfake::Int8Options::quantize_encoder)");
+ABSL_FLAG(bool, int8_reduce_range, avatar::deepfake::Int8Options{}.reduce_range,
+          "int8: 7-bit activations (see deepfake::Int8Options)");
+ABSL_FLAG(double, int8_range_percentile, avatar::deepfake::Int8Options{}.range_percentile,
+          "int8: activation range percentile (see deepfake::Int8Options)");
+ABSL_FLAG(std::string, regressor_from, "",
+          "skip the regress stage and solve with the regressor (and its marker calibration) "
+          "of an earlier re-run, rerun-<this tag>/regress/");
 ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
@@ -256,12 +267,28 @@ absl::Status Run() {
     return absl::OkStatus();
   }
   nlohmann::json report;
-  if (solver == "regressor") {
+  options.regressor_int8 = absl::GetFlag(FLAGS_regressor_int8);
+  options.int8.reduce_range = absl::GetFlag(FLAGS_int8_reduce_range);
+  options.int8.range_percentile = absl::GetFlag(FLAGS_int8_range_percentile);
+  options.int8.quantize_encoder = absl::GetFlag(FLAGS_int8_encoder);
+  if (const std::string from = absl::GetFlag(FLAGS_regressor_from);
+      solver == "regressor" && !from.empty()) {
+    const std::string prefix = absl::StrCat(jp, "rerun-", from, "/regress/");
+    RETURN_IF_ERROR(store->Stat(prefix + "regressor.pt").status());
+    in["regress.model"] = prefix + "regressor.pt";
+    for (const auto& [input, file] :
+         {std::pair<const char*, const char*>{"regress.marker_calibration", "marker_calibration.txt"},
+          {"regress.int8_calibration", "int8_calibration.json"}}) {
+      if (store->Stat(prefix + file).ok()) in[input] = prefix + file;
+    }
+  } else if (solver == "regressor") {
     request.set_output_prefix(out + "regress/");
     ASSIGN_OR_RETURN(StageResult regress, RunRegressStage(options, ctx));
     in["regress.model"] = regress.outputs.at("model");
-    if (auto it = regress.outputs.find("marker_calibration"); it != regress.outputs.end()) {
-      in["regress.marker_calibration"] = it->second;
+    for (const char* name : {"marker_calibration", "int8_calibration"}) {
+      if (auto it = regress.outputs.find(name); it != regress.outputs.end()) {
+        in[absl::StrCat("regress.", name)] = it->second;
+      }
     }
     ASSIGN_OR_RETURN(report["regress"], GetJson(store.get(), out + "regress/report.json"));
   }

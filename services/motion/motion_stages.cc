@@ -265,6 +265,12 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   // so about 64K pixels per batch then (128²: 4, 64²: 16). regress_chain_bench
   // [--torch_cpu_cache=0].
   const int res = seg_model->options().resolution;
+  // The chain's precision is the trained regressor's: int8 when the regress stage trained it
+  // on the int8 chain (and stored that chain's calibration), float otherwise.
+  if (auto key = ctx.Input("regress.int8_calibration"); key.ok()) {
+    ASSIGN_OR_RETURN(std::string text, ctx.store->Get(*key));
+    ASSIGN_OR_RETURN(seg_model, seg_model->Int8FromCalibration(text));
+  }
   const int kBatch = TorchCpuCacheInstalled() ? 32 : std::clamp(65536 / (res * res), 1, 32);
   std::vector<regress::Prediction> predictions;
   double chain_s = 0;
@@ -315,11 +321,18 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"regressor_chain_ms_per_frame", per_frame_ms},
                      {"regressor_chain_frames_per_s", per_frame_ms > 0 ? 1e3 / per_frame_ms : 0.0},
                      {"chain_batch", kBatch},
+                     {"chain_precision", seg_model->is_int8() ? "int8" : "float"},
                      {"model_resolution", res},
                      {"marker_calibration", {{"applied", !calibration.IsZero()}}}});
 }
 
 }  // namespace
+
+bool RegressorInt8(const MotionStageOptions& options, const v1::StageRequest& request) {
+  const std::string& precision = request.motion_options().regressor_precision();
+  if (precision.empty()) return options.regressor_int8;
+  return precision == "int8";
+}
 
 double InverseRenderingLandmarkWeight(const MotionStageOptions& options,
                                       const v1::StageRequest& request) {

@@ -15,6 +15,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "common/deepfake/options.h"
 #include "common/diffrender/inverse_render.h"
 #include "common/fit/expression_fit.h"
 #include "common/motion/dataset_expansion.h"
@@ -101,6 +102,15 @@ struct MotionStageOptions {
   // pass 0.69): with the real statistics above, jawOpen 0.156 / 0.193 -> 0.066 / 0.064 on
   // two avatar clips (docs/PERFORMANCE.md, session 13).
   bool regressor_reads_input_latent = true;
+  // The regressor's chain E, D_S, E runs D_S (and, with int8.quantize_encoder, E) in int8
+  // (deepfake::DeepfakeModel::Int8): the regress stage calibrates it on the frames and
+  // synthetic samples, trains on its embeddings and stores the calibration
+  // (regress/int8_calibration.json), with which the solve stage runs the same chain.
+  // MotionOptions.regressor_precision overrides it per job. On two avatar clips, pose /
+  // jawOpen 0.77° / 0.066 and 1.21° / 0.064 in float, 0.83° / 0.063 and 0.91° / 0.064 in
+  // int8, at 1.5-2.1x the chain's frames/s (docs/PERFORMANCE.md, session 16).
+  bool regressor_int8 = true;
+  deepfake::Int8Options int8;
   // Pseudo-labels for stage 3 (regressor.real_label_weight > 0): the landmark solver's pose
   // and weights on the training frames whose fit RMS is at most this (fraction of the IOD).
   double real_label_max_rms_iod = 0.1;
@@ -116,6 +126,9 @@ bool IsRegressHeldOut(int usable_index, int every);
 std::string EffectiveSolver(const v1::StageRequest& request);
 // The landmark term's weight for inverse rendering: the request's
 // MotionOptions.inverse_rendering_landmark_weight (0: options' default; -1: none, 0 returned).
+// Whether the regress stage trains on the int8 chain: the request's
+// MotionOptions.regressor_precision ("int8", "float"; "" = options.regressor_int8).
+bool RegressorInt8(const MotionStageOptions& options, const v1::StageRequest& request);
 double InverseRenderingLandmarkWeight(const MotionStageOptions& options,
                                       const v1::StageRequest& request);
 // Whether this build can run the named solver.

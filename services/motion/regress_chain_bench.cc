@@ -7,6 +7,10 @@
 //   regress_chain_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //                       [--torch_cpu_cache=0]   (libtorch's default allocator; the product's
 //                                                binaries install the cache)
+//                       [--benchmark_enable_random_interleaving=true]  (on a noisy VM)
+//
+// The fourth argument is the chain's precision: 0 float, 1 D_S in int8 (DeepfakeModel::Int8,
+// the service default, MotionStageOptions::regressor_int8), 2 E and D_S in int8.
 #include <benchmark/benchmark.h>
 
 #include <cstring>
@@ -33,9 +37,10 @@ std::vector<cv::Mat> RandomCrops(int n, int res) {
   return out;
 }
 
-const deepfake::DeepfakeModel& Model(int res) {
-  static auto* models = new std::map<int, std::unique_ptr<deepfake::DeepfakeModel>>;
-  auto& m = (*models)[res];
+const deepfake::DeepfakeModel& Model(int res, int precision) {
+  static auto* models =
+      new std::map<std::pair<int, int>, std::unique_ptr<deepfake::DeepfakeModel>>;
+  auto& m = (*models)[{res, precision}];
   if (m == nullptr) {
     deepfake::TrainOptions o;
     o.model.resolution = res;
@@ -49,6 +54,13 @@ const deepfake::DeepfakeModel& Model(int res) {
     auto model = deepfake::DeepfakeModel::FromBytes(*bytes, /*num_threads=*/0);
     if (!model.ok()) std::abort();
     m = *std::move(model);
+    if (precision > 0) {
+      deepfake::Int8Options o;
+      o.quantize_encoder = precision == 2;
+      auto q = m->Int8(RandomCrops(32, res), o);
+      if (!q.ok()) std::abort();
+      m = *std::move(q);
+    }
   }
   return *m;
 }
@@ -75,14 +87,14 @@ const regress::Regressor& Regressor(int dim) {
   return *r;
 }
 
-// Args: resolution, batch, embedding (0: the swap's, 1: swap and input). Frames/s =
-// items_per_second.
+// Args: resolution, batch, embedding (0: the swap's, 1: swap and input), precision (0 float,
+// 1 int8 D_S, 2 int8 E and D_S). Frames/s = items_per_second.
 void BM_Chain(benchmark::State& state) {
   const int res = static_cast<int>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
   const EmbeddingKind kind =
       state.range(2) == 0 ? EmbeddingKind::kSwap : EmbeddingKind::kSwapAndInput;
-  const deepfake::DeepfakeModel& model = Model(res);
+  const deepfake::DeepfakeModel& model = Model(res, static_cast<int>(state.range(3)));
   const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwap ? 1 : 2);
   const regress::Regressor& regressor = Regressor(dim);
   const std::vector<cv::Mat> crops = RandomCrops(batch, res);
@@ -104,8 +116,8 @@ void BM_Chain(benchmark::State& state) {
                                                 benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Chain)
-    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}})
-    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}})
+    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2}})
+    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -118,6 +130,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--torch_cpu_cache=0") == 0) {
       cache = false;
+
     } else {
       argv[kept++] = argv[i];
     }

@@ -47,6 +47,19 @@ absl::StatusOr<regress::Embeddings> EmbedWithProgress(const deepfake::DeepfakeMo
   return all;
 }
 
+// Half real frames, half synthetic samples (each evenly spaced), up to `count` in all: what
+// the int8 chain's ranges are calibrated on.
+std::vector<cv::Mat> Int8CalibrationSet(const std::vector<cv::Mat>& real,
+                                        const std::vector<cv::Mat>& synthetic, int count) {
+  std::vector<cv::Mat> out;
+  const size_t half = static_cast<size_t>(std::max(1, count / 2));
+  for (const std::vector<cv::Mat>* set : {&real, &synthetic}) {
+    const size_t n = std::min(half, set->size());
+    for (size_t k = 0; k < n; ++k) out.push_back((*set)[k * set->size() / n]);
+  }
+  return out;
+}
+
 // The landmark solver's answers as the regressor's pseudo-labels (RealExample::labelled):
 // pose in the aligned crop's camera (CropPose, as the synthetic labels) and the 52 weights.
 // Frames are fitted in order, each warm-started from the previous frame when that one was
@@ -205,6 +218,16 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   }
   const EmbeddingKind kind = options.regressor_reads_input_latent ? EmbeddingKind::kSwapAndInput
                                                                    : EmbeddingKind::kSwap;
+  // The int8 chain: calibrated here on the frames and the synthetic samples it embeds, and
+  // the calibration stored, so the solve stage runs the very embeddings trained on.
+  std::string int8_calibration;
+  if (RegressorInt8(options, *ctx.request)) {
+    ctx.Report(0.05, "calibrating the int8 chain");
+    ASSIGN_OR_RETURN(model, model->Int8(Int8CalibrationSet(real_crops, synth_crops,
+                                                           options.int8.max_calibration_images),
+                                        options.int8));
+    ASSIGN_OR_RETURN(int8_calibration, model->Int8Calibration());
+  }
   ASSIGN_OR_RETURN(regress::Embeddings synth_e,
                    EmbedWithProgress(*model, synth_crops, kind, ctx, 0.05, 0.20,
                                      "synthetic samples"));
@@ -219,6 +242,11 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   const std::string key = ctx.output_prefix() + "regressor.pt";
   RETURN_IF_ERROR(ctx.store->Put(key, bytes).status());
   RETURN_IF_ERROR(PutMarkerCalibration(ctx, *calibration, &result));
+  if (!int8_calibration.empty()) {
+    const std::string int8_key = ctx.output_prefix() + "int8_calibration.json";
+    RETURN_IF_ERROR(ctx.store->Put(int8_key, int8_calibration).status());
+    result.outputs["int8_calibration"] = int8_key;
+  }
   // Its fit on the synthetic training samples: what it reads where the swap is perfect.
   ctx.Report(0.99, "scoring the synthetic fit");
   ASSIGN_OR_RETURN(std::vector<regress::Prediction> synth_pred,
@@ -235,6 +263,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
        {"real_frames_pseudo_labelled", labelled},
        {"real_label_weight", ro.real_label_weight},
        {"embedding", options.regressor_reads_input_latent ? "[E(D_S(E(I))), E(I)]" : "E(D_S(E(I)))"},
+       {"chain_precision", model->is_int8() ? "int8" : "float"},
        {"real_standardization", r.real_standardized_separately ? "real frames' own" : "synthetic"},
        {"real_frames_held_out", held_out},
        {"holdout_every", options.regress_holdout_every},

@@ -236,6 +236,12 @@ TEST_F(BadInputTest, BadJobRequestsCreateNoJob) {
               std::string::npos)
         << badirw.status();
   }
+  v1::MotionOptions precision;
+  precision.set_regressor_precision("fp16");
+  auto badprecision = client_->TrackMotion(video->video_id(), "", precision);
+  EXPECT_EQ(badprecision.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(badprecision.status().message().find("regressor_precision must be"), std::string::npos)
+      << badprecision.status();
   auto badavatar = client_->TrackMotion(video->video_id(), "avt_0123456789abcdef", {});
   EXPECT_EQ(badavatar.status().code(), absl::StatusCode::kNotFound);
   auto jobs = client_->ListJobs();

@@ -385,6 +385,7 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   mo.set_train_steps(4);
   mo.set_regressor_steps(40);
   mo.set_temporal_smoothing_frames(2);
+  mo.set_regressor_precision("int8");
   auto job = client->TrackMotion(video->video_id(), "", mo);
   ASSERT_TRUE(job.ok()) << job.status();
   auto done = client->Wait(job->job_id());
@@ -417,6 +418,8 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   // Service defaults: the input latent too, the real rows standardised by their own statistics.
   EXPECT_EQ(regress["embedding"], "[E(D_S(E(I))), E(I)]");
   EXPECT_EQ(regress["real_standardization"], "real frames' own");
+  // The int8 chain asked for: trained on and run with the same calibration.
+  EXPECT_EQ(regress["chain_precision"], "int8");
   // Its fit on its own synthetic samples, in the evaluation's terms (finite, in range).
   const auto& fit = regress["synthetic_fit"];
   EXPECT_GE(fit["pose_mae_deg"].get<double>(), 0.0) << regress.dump();
@@ -430,6 +433,7 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   EXPECT_EQ(report["frames"], 15);
   EXPECT_EQ(report["frames_with_face"], 15);
   EXPECT_GT(report["regressor_chain_frames_per_s"].get<double>(), 0);
+  EXPECT_EQ(report["chain_precision"], "int8");
   EXPECT_EQ(report["temporal_smoothing_frames"], 2.0);
   EXPECT_EQ(report["landmark_rms_iod_frames"], 15);  // every solve placed in front of the camera
   EXPECT_EQ(report["held_out_frames"], regress["real_frames_held_out"]);
