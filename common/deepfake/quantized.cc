@@ -124,6 +124,7 @@ class Int8Ops {
   // pixel_shuffle(x, 2) for an NHWC tensor in one copy (pixel_shuffle itself goes through
   // NCHW and a second copy back to NHWC: 4x slower on the decoder's 128² stage). Channel
   // c * 4 + dy * 2 + dx of pixel (h, w) goes to channel c of pixel (2h + dy, 2w + dx).
+  // x is NHWC, as the quantised ops return it (otherwise the first view throws).
   torch::Tensor Shuffle(const torch::Tensor& x) {
     const int64_t n = x.size(0), c = x.size(1) / 4, h = x.size(2), w = x.size(3);
     return x.permute({0, 2, 3, 1})               // [n, h, w, 4c], a view of the NHWC data

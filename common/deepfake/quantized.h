@@ -1,9 +1,10 @@
 // Int8 inference for a trained deepfake network (post-training static quantisation): the
-// convolutions of E, D_A and D_B run on quantised tensors through libtorch's oneDNN engine,
-// with per-output-channel int8 weights and per-tensor uint8 activations whose ranges come
-// from a calibration pass over real inputs. The dense layers and the decoders' 1x1 output
-// convolution stay in float (they are < 1 % of the work). On this project's AVX2 CPUs the
-// int8 convolutions run ~1.8x faster than float (docs/PERFORMANCE.md, issue #7).
+// convolutions of D_A and D_B (and of E, with Int8Options::quantize_encoder) run on
+// quantised tensors through libtorch's oneDNN engine, with per-output-channel int8 weights
+// and per-tensor uint8 activations whose ranges come from a calibration pass over real
+// inputs. The dense layers stay in float (< 1 % of the work); the decoders' 1x1 output
+// convolution writes the 8-bit image. On this project's AVX2 VM the regressor's chain ran
+// 1.5-2.1x faster than in float (docs/PERFORMANCE.md, session 16).
 //
 // Internal to avatar_deepfake (includes <torch/torch.h>); DeepfakeModel::Int8 is the public
 // entry point.
