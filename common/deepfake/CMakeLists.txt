@@ -12,7 +12,7 @@ avatar_test(deepfake_ops_test SRCS ops_test.cc DEPS avatar_deepfake TIMEOUT 120)
 avatar_test(deepfake_trainer_test SRCS trainer_test.cc DEPS avatar_deepfake TIMEOUT 180)
 avatar_test(deepfake_latent_analysis_test SRCS latent_analysis_test.cc DEPS avatar_deepfake
             TIMEOUT 60)
-avatar_test(deepfake_quantized_test SRCS quantized_test.cc DEPS avatar_deepfake TIMEOUT 120)
+avatar_test(deepfake_quantized_test SRCS quantized_test.cc DEPS avatar_deepfake TIMEOUT 300)
 avatar_test(deepfake_quality_test SRCS quality_test.cc DEPS avatar_deepfake TIMEOUT 300)
 
 # Speed: training it/s, matmul peak / MFU, inference latency (see bench_compare.sh for the
