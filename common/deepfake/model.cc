@@ -120,12 +120,12 @@ absl::StatusOr<std::string> DeepfakeModel::Int8Calibration() const {
 
 absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::Int8FromCalibration(
     const std::string& calibration) const {
-  if (is_int8()) return absl::FailedPreconditionError("the model is already int8");
   return WithInt8([&] { return QuantizedNetworks::FromCalibration(impl_->nets, calibration); });
 }
 
 absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::WithInt8(
     const std::function<absl::StatusOr<std::unique_ptr<QuantizedNetworks>>()>& make) const {
+  if (is_int8()) return absl::FailedPreconditionError("the model is already int8");
   auto impl = std::make_unique<Impl>(impl_->nets);
   impl->num_threads = impl_->num_threads;
   absl::StatusOr<std::unique_ptr<QuantizedNetworks>> q;
@@ -140,7 +140,6 @@ absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::WithInt8(
 
 absl::StatusOr<std::unique_ptr<DeepfakeModel>> DeepfakeModel::Int8(
     const std::vector<cv::Mat>& calibration, const Int8Options& options) const {
-  if (is_int8()) return absl::FailedPreconditionError("the model is already int8");
   if (calibration.empty()) {
     return absl::InvalidArgumentError("int8 calibration needs at least one image");
   }

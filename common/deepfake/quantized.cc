@@ -54,8 +54,7 @@ class ObserveOps {
     return x;
   }
   torch::Tensor Conv(torch::nn::Conv2d conv, const torch::Tensor& x) {
-    if (conv_ == net_.convs.size()) net_.convs.push_back(conv.get());
-    ++conv_;
+    Record(conv);
     torch::Tensor y = conv->forward(x);
     Next().Observe(y, percentile_);
     return y;
@@ -74,8 +73,7 @@ class ObserveOps {
   torch::Tensor Float(const torch::Tensor& x) { return x; }
   // The decoder's 1x1 output convolution; its int8 version writes the 8-bit image directly.
   torch::Tensor Output(torch::nn::Conv2d conv, const torch::Tensor& x) {
-    if (conv_ == net_.convs.size()) net_.convs.push_back(conv.get());
-    ++conv_;
+    Record(conv);
     Next() = ImagePoint();
     return conv->forward(x) + kDecoderOffset;
   }
@@ -84,6 +82,10 @@ class ObserveOps {
   QuantPoint& Next() {
     if (point_ == net_.points.size()) net_.points.emplace_back();
     return net_.points[point_++];
+  }
+  void Record(const torch::nn::Conv2d& conv) {  // the order, on the first pass
+    if (conv_ == net_.convs.size()) net_.convs.push_back(conv.get());
+    ++conv_;
   }
   QuantizedNetworks::Net& net_;
   const double percentile_;
@@ -266,9 +268,12 @@ constexpr int kCalibrationVersion = 1;
 
 }  // namespace
 
-std::vector<QuantizedNetworks::Net*> QuantizedNetworks::Quantised() const {
-  std::vector<Net*> out = {decoder_a_.get(), decoder_b_.get()};
-  if (options_.quantize_encoder) out.push_back(encoder_.get());
+std::vector<std::pair<const char*, QuantizedNetworks::Net*>> QuantizedNetworks::Quantised()
+    const {
+  std::vector<std::pair<const char*, Net*>> out;
+  if (options_.quantize_encoder) out.emplace_back("encoder", encoder_.get());
+  out.emplace_back("decoder_a", decoder_a_.get());
+  out.emplace_back("decoder_b", decoder_b_.get());
   return out;
 }
 
@@ -287,7 +292,7 @@ void QuantizedNetworks::ObserveBatch(const torch::Tensor& x) {
 
 absl::Status QuantizedNetworks::Pack() {
   const int levels = options_.reduce_range ? 128 : 256;
-  for (Net* net : Quantised()) {
+  for (const auto& [name, net] : Quantised()) {
     for (QuantPoint& p : net->points) {
       if (!p.fixed) p.Finalize(levels);
     }
@@ -341,10 +346,7 @@ absl::StatusOr<std::unique_ptr<QuantizedNetworks>> QuantizedNetworks::Calibrate(
 
 std::string QuantizedNetworks::Calibration() const {
   nlohmann::json nets = nlohmann::json::object();
-  const std::pair<const char*, const Net*> named[] = {
-      {"encoder", encoder_.get()}, {"decoder_a", decoder_a_.get()}, {"decoder_b", decoder_b_.get()}};
-  for (const auto& [name, net] : named) {
-    if (net == encoder_.get() && !options_.quantize_encoder) continue;
+  for (const auto& [name, net] : Quantised()) {
     nlohmann::json ranges = nlohmann::json::array();
     for (const QuantPoint& p : net->points) ranges.push_back({p.lo, p.hi});
     nets[name] = ranges;
@@ -397,11 +399,7 @@ absl::StatusOr<std::unique_ptr<QuantizedNetworks>> QuantizedNetworks::ParseCalib
     q->ObserveBatch(torch::zeros({1, 3, r, r}));
   }
   const nlohmann::json& named = j.contains("nets") ? j["nets"] : nlohmann::json();
-  const std::pair<const char*, Net*> nets_by_name[] = {
-      {"encoder", q->encoder_.get()}, {"decoder_a", q->decoder_a_.get()},
-      {"decoder_b", q->decoder_b_.get()}};
-  for (const auto& [name, net] : nets_by_name) {
-    if (net == q->encoder_.get() && !options.quantize_encoder) continue;
+  for (const auto& [name, net] : q->Quantised()) {
     if (!named.is_object() || !named.contains(name) || !named[name].is_array()) {
       return invalid(absl::StrCat("no ranges for ", name));
     }

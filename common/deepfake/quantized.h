@@ -12,6 +12,7 @@
 #define AVATAR_COMMON_DEEPFAKE_QUANTIZED_H_
 
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include <torch/torch.h>
@@ -75,7 +76,8 @@ class QuantizedNetworks {
   void ObserveBatch(const torch::Tensor& images);
   // Finalises the ranges into quantisation parameters and packs the int8 weights.
   absl::Status Pack();
-  std::vector<Net*> Quantised() const;  // the networks that run in int8
+  // The networks that run in int8, by their names in the calibration document.
+  std::vector<std::pair<const char*, Net*>> Quantised() const;
   static absl::StatusOr<std::unique_ptr<QuantizedNetworks>> ParseCalibration(
       const Networks& nets, const std::string& calibration);  // may throw json errors
 
