@@ -89,8 +89,8 @@ ABSL_FLAG(bool, int8_reduce_range, avatar::deepfake::Int8Options{}.reduce_range,
 ABSL_FLAG(double, int8_range_percentile, avatar::deepfake::Int8Options{}.range_percentile,
           "int8: activation range percentile (see deepfake::Int8Options)");
 ABSL_FLAG(std::string, regressor_from, "",
-          "skip the regress stage and solve with the regressor (and its marker calibration) "
-          "of an earlier re-run, rerun-<this tag>/regress/");
+          "skip the regress stage and solve with the regressor (and its marker and int8 "
+          "calibrations) of an earlier re-run, rerun-<this tag>/regress/");
 ABSL_FLAG(double, ir_landmark_weight, -1,
           "with --solver=inverse-rendering: the landmark term's weight "
           "(MotionStageOptions.inverse_rendering_landmark_weight; 0: the image term alone; < 0 "
@@ -132,6 +132,12 @@ Eigen::VectorXd RidgeR2(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y) {
   }
   return best;
 }
+
+// The regress stage's calibration outputs the solve stage reads (as "regress.<name>"), and
+// the files they are stored in.
+constexpr std::pair<const char*, const char*> kRegressCalibrations[] = {
+    {"marker_calibration", "marker_calibration.txt"},
+    {"int8_calibration", "int8_calibration.json"}};
 
 Eigen::MatrixXd Standardised(const regress::Embeddings& e) {
   Eigen::MatrixXd x = e.cast<double>();
@@ -276,16 +282,14 @@ absl::Status Run() {
     const std::string prefix = absl::StrCat(jp, "rerun-", from, "/regress/");
     RETURN_IF_ERROR(store->Stat(prefix + "regressor.pt").status());
     in["regress.model"] = prefix + "regressor.pt";
-    for (const auto& [input, file] :
-         {std::pair<const char*, const char*>{"regress.marker_calibration", "marker_calibration.txt"},
-          {"regress.int8_calibration", "int8_calibration.json"}}) {
-      if (store->Stat(prefix + file).ok()) in[input] = prefix + file;
+    for (const auto& [name, file] : kRegressCalibrations) {
+      if (store->Stat(prefix + file).ok()) in[absl::StrCat("regress.", name)] = prefix + file;
     }
   } else if (solver == "regressor") {
     request.set_output_prefix(out + "regress/");
     ASSIGN_OR_RETURN(StageResult regress, RunRegressStage(options, ctx));
     in["regress.model"] = regress.outputs.at("model");
-    for (const char* name : {"marker_calibration", "int8_calibration"}) {
+    for (const auto& [name, file] : kRegressCalibrations) {
       if (auto it = regress.outputs.find(name); it != regress.outputs.end()) {
         in[absl::StrCat("regress.", name)] = it->second;
       }
