@@ -4,7 +4,7 @@
 avatar_library(avatar_postgres
   SRCS pg_pool.cc pg_lease.cc
   DEPS avatar_util PostgreSQL::PostgreSQL absl::status absl::statusor absl::strings
-       absl::synchronization)
+       absl::synchronization absl::time)
 
 avatar_library(avatar_postgres_test_server
   SRCS postgres_test_server.cc

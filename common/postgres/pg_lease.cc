@@ -1,8 +1,10 @@
 #include "common/postgres/pg_lease.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "common/util/status_macros.h"
 
@@ -69,6 +71,29 @@ absl::StatusOr<std::unique_ptr<Lease>> Lease::Acquire(const LeaseOptions& option
         "; stop that process first (the lease is released when it exits)"));
   }
   return std::unique_ptr<Lease>(new Lease(std::move(c), options, std::move(on_lost)));
+}
+
+absl::StatusOr<std::unique_ptr<Lease>> Lease::AcquireWhenFree(const LeaseOptions& options,
+                                                              std::function<void()> on_lost,
+                                                              const LeaseWaitOptions& wait) {
+  if (!(wait.poll_s > 0)) return absl::InvalidArgumentError("lease poll_s must be > 0");
+  std::string last_reason;
+  while (true) {
+    absl::StatusOr<std::unique_ptr<Lease>> lease = Acquire(options, on_lost);
+    const absl::StatusCode code = lease.status().code();
+    if (code != absl::StatusCode::kFailedPrecondition && code != absl::StatusCode::kUnavailable) {
+      return lease;  // acquired, or an error that waiting would not cure
+    }
+    if (wait.on_wait && lease.status().message() != last_reason) wait.on_wait(lease.status());
+    last_reason = std::string(lease.status().message());
+    const absl::Time until = absl::Now() + absl::Seconds(wait.poll_s);
+    do {
+      if (wait.cancel != nullptr && wait.cancel->cancelled()) {
+        return absl::CancelledError(absl::StrCat("stopped waiting; ", last_reason));
+      }
+      absl::SleepFor(std::min(absl::Milliseconds(50), until - absl::Now()));
+    } while (absl::Now() < until);
+  }
 }
 
 }  // namespace avatar::pg

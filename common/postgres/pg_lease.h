@@ -14,6 +14,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/notification.h"
 #include "common/postgres/pg_pool.h"
+#include "common/util/cancel.h"
 
 namespace avatar::pg {
 
@@ -26,12 +27,30 @@ struct LeaseOptions {
   int connect_timeout_s = 10;
 };
 
+// How Lease::AcquireWhenFree waits (a standby).
+struct LeaseWaitOptions {
+  // Seconds between tries while the lease is held or the server cannot be reached (> 0).
+  double poll_s = 1;
+  // Stops the wait with CANCELLED (checked every 50 ms); null: wait until acquired.
+  const CancelToken* cancel = nullptr;
+  // Told why it waits (the holder, or why the server cannot be reached) each time that reason
+  // changes; optional.
+  std::function<void(const absl::Status&)> on_wait;
+};
+
 class Lease {
  public:
   // FAILED_PRECONDITION naming the current holder (its application_name, address and since
   // when) if another session holds it; UNAVAILABLE if the server cannot be reached.
   static absl::StatusOr<std::unique_ptr<Lease>> Acquire(const LeaseOptions& options,
                                                         std::function<void()> on_lost);
+  // As Acquire, but while another session holds the lease or the server cannot be reached,
+  // tries again every wait.poll_s until it gets it; CANCELLED when wait.cancel fires,
+  // INVALID_ARGUMENT for a bad poll_s. Other errors (e.g. a refused login) are returned at
+  // once, since waiting would not cure them.
+  static absl::StatusOr<std::unique_ptr<Lease>> AcquireWhenFree(const LeaseOptions& options,
+                                                                std::function<void()> on_lost,
+                                                                const LeaseWaitOptions& wait);
   // Stops the watchdog and ends the session, releasing the lock.
   ~Lease();
 

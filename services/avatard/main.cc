@@ -1,5 +1,6 @@
 // avatard: the avatar capture backend. --mode=all runs every service in one process (the
 // embedded default); --mode=<service> runs one service for a distributed deployment.
+#include <atomic>
 #include <csignal>
 #include <fstream>
 #include <iostream>
@@ -25,6 +26,10 @@ ABSL_FLAG(std::string, job_store, "",
           "workers: the object catalog's database with --object_store=s3://...");
 ABSL_FLAG(std::string, job_store_schema, "avatar",
           "PostgreSQL schema of the job store (created if missing)");
+ABSL_FLAG(bool, standby, false,
+          "coordinator on a PostgreSQL --job_store: a hot standby. While another coordinator "
+          "holds the schema's lease, wait (no port open, nothing run) and take over, resuming "
+          "its running jobs, within ~1 s of its exit");
 ABSL_FLAG(std::string, object_store, "",
           "empty = files under data_dir; s3://BUCKET[/PREFIX] = that S3 bucket (credentials "
           "from AWS_ACCESS_KEY_ID / AWS_SECRET_ACCESS_KEY), catalog in --job_store (every mode)");
@@ -117,28 +122,40 @@ int main(int argc, char** argv) {
     options.worker_addresses[kv.first] = kv.second;
   }
 
-  // Block SIGTERM/SIGINT in every thread; one thread waits for them and shuts down cleanly.
+  // Block SIGTERM/SIGINT in every thread; one thread waits for them and shuts down cleanly,
+  // or ends a standby's wait for the lease when the server has not started yet.
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-
-  auto server = avatar::StartAvatarServer(options);
-  if (!server.ok()) {
-    std::cerr << avatar::StatusCodeName(server.status().code()) << ": "
-              << server.status().message() << "\n";
-    return 1;
-  }
-  std::cerr << "avatard (" << options.mode << ") listening on " << (*server)->address() << "\n";
+  avatar::CancelToken stop;
+  std::atomic<avatar::AvatarServer*> running{nullptr};
   std::thread waiter([&] {
     int sig = 0;
     sigwait(&signals, &sig);
     std::cerr << "avatard: signal " << sig << ", shutting down\n";
-    (*server)->Shutdown();
+    stop.Cancel();
+    if (avatar::AvatarServer* s = running.load()) s->Shutdown();
   });
-  (*server)->Wait();
   waiter.detach();
+
+  options.standby = absl::GetFlag(FLAGS_standby);
+  options.cancel = &stop;
+  options.on_standby = [](const absl::Status& why) {
+    std::cerr << "avatard: standing by: " << why.message() << "\n";
+  };
+  auto server = avatar::StartAvatarServer(options);
+  if (!server.ok()) {
+    std::cerr << avatar::StatusCodeName(server.status().code()) << ": "
+              << server.status().message() << "\n";
+    return server.status().code() == absl::StatusCode::kCancelled && stop.cancelled() ? 0 : 1;
+  }
+  std::cerr << "avatard (" << options.mode << ") listening on " << (*server)->address() << "\n";
+  running.store(server->get());
+  if (stop.cancelled()) (*server)->Shutdown();  // a signal that came while it started
+  (*server)->Wait();
+  running.store(nullptr);
   if (absl::Status reason = (*server)->shutdown_reason(); !reason.ok()) {
     std::cerr << "avatard: " << avatar::StatusCodeName(reason.code()) << ": " << reason.message()
               << "\n";

@@ -60,10 +60,10 @@ bool IsWorkerMode(const std::string& mode, WorkerType* type) {
 
 class ServerImpl : public AvatarServer {
  public:
-  ~ServerImpl() override {
-    Shutdown();
-    lease_.reset();  // the jobs it guards have stopped; joins its watchdog while mu_ lives
-  }
+  // Members go in reverse order: the RPC server, services, coordinator and stores first, then
+  // the lease (a standby may take over the moment it is free and open the same stores), then
+  // the mutexes its watchdog's LeaseLost uses.
+  ~ServerImpl() override { Shutdown(); }
 
   const std::string& address() const override { return address_; }
 
@@ -108,6 +108,26 @@ class ServerImpl : public AvatarServer {
     }
     WorkerType only;
     const bool worker_mode = IsWorkerMode(o.mode, &only);
+    // A coordinator takes its lease before it opens anything, so that a standby touches no
+    // store until it is the only coordinator.
+    if (!worker_mode && !o.job_store.empty()) {
+      pg::LeaseOptions lease;
+      lease.conninfo = o.job_store;
+      lease.name = absl::StrCat("avatar coordinator: schema ", o.job_store_schema);
+      char host[256] = {0};
+      ::gethostname(host, sizeof(host) - 1);
+      lease.holder = absl::StrCat("avatard coordinator on ", host, " pid ", ::getpid());
+      if (o.standby) {
+        pg::LeaseWaitOptions wait;
+        wait.poll_s = o.standby_poll_s;
+        wait.cancel = o.cancel;
+        wait.on_wait = o.on_standby;
+        ASSIGN_OR_RETURN(lease_,
+                         pg::Lease::AcquireWhenFree(lease, [this] { LeaseLost(); }, wait));
+      } else {
+        ASSIGN_OR_RETURN(lease_, pg::Lease::Acquire(lease, [this] { LeaseLost(); }));
+      }
+    }
     if (!o.object_store.empty()) {
       ASSIGN_OR_RETURN(objects_, OpenS3Store(o));
     } else if (worker_mode) {
@@ -176,15 +196,6 @@ class ServerImpl : public AvatarServer {
     }
 
     if (!worker_mode) {
-      if (!o.job_store.empty()) {
-        pg::LeaseOptions lease;
-        lease.conninfo = o.job_store;
-        lease.name = absl::StrCat("avatar coordinator: schema ", o.job_store_schema);
-        char host[256] = {0};
-        ::gethostname(host, sizeof(host) - 1);
-        lease.holder = absl::StrCat("avatard coordinator on ", host, " pid ", ::getpid());
-        ASSIGN_OR_RETURN(lease_, pg::Lease::Acquire(lease, [this] { LeaseLost(); }));
-      }
       if (o.job_store.empty()) {
         SqliteJobStoreOptions js;
         js.path = (std::filesystem::path(o.data_dir) / "jobs.sqlite").string();
@@ -256,8 +267,6 @@ class ServerImpl : public AvatarServer {
   }
 
  private:
-  // The coordinator's lease on a PostgreSQL job store (null otherwise).
-  std::unique_ptr<pg::Lease> lease_;
   mutable absl::Mutex reason_mu_;
   absl::Status shutdown_reason_ ABSL_GUARDED_BY(reason_mu_);
   std::atomic<bool> initialized_{false};
@@ -265,6 +274,9 @@ class ServerImpl : public AvatarServer {
   bool shut_down_ = false;
   absl::Notification done_;
   std::string address_;
+  // The coordinator's lease on a PostgreSQL job store (null otherwise). Declared before what
+  // it guards, so that it is released after them.
+  std::unique_ptr<pg::Lease> lease_;
   std::unique_ptr<ObjectStore> objects_;
   std::unique_ptr<JobStore> jobs_;
   std::unique_ptr<UploadManager> uploads_;
@@ -330,6 +342,14 @@ absl::Status ServerOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat(
         "mode '", mode, "' keeps no job records; give job_store to the coordinator (workers "
         "need it only with an s3:// object_store)"));
+  }
+  if (standby && (worker || job_store.empty())) {
+    return absl::InvalidArgumentError(
+        "standby is for a coordinator on a PostgreSQL job_store (the lease it waits for lives "
+        "there); a SQLite store has one coordinator by construction");
+  }
+  if (standby && !(standby_poll_s > 0)) {
+    return absl::InvalidArgumentError("standby_poll_s must be > 0");
   }
   if (max_upload_bytes <= 0) return absl::InvalidArgumentError("max_upload_bytes must be > 0");
   if (ingestion_concurrency < 1 || training_concurrency < 1 || appearance_concurrency < 1 ||

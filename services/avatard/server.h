@@ -4,13 +4,15 @@
 #ifndef AVATAR_SERVICES_AVATARD_SERVER_H_
 #define AVATAR_SERVICES_AVATARD_SERVER_H_
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
 
 #include "absl/status/status.h"
-#include "services/coordinator/coordinator.h"
 #include "absl/status/statusor.h"
+#include "common/util/cancel.h"
+#include "services/coordinator/coordinator.h"
 
 namespace avatar {
 
@@ -30,10 +32,20 @@ struct ServerOptions {
   // PGPASSWORD or ~/.pgpass instead of the URI.
   // A coordinator on PostgreSQL holds an exclusive lease on its schema (an advisory lock on
   // a session of its own): a second one fails to start with FAILED_PRECONDITION naming the
-  // holder, and one whose lease session breaks shuts down (shutdown_reason) rather than risk
+  // holder (unless it is a standby, below), and one whose lease session breaks shuts down (shutdown_reason) rather than risk
   // running jobs a replacement has taken over.
   std::string job_store;
   std::string job_store_schema = "avatar";
+  // Coordinator on PostgreSQL: a hot standby. While another coordinator holds the schema's
+  // lease (or the database cannot be reached), StartAvatarServer waits for it, trying every
+  // standby_poll_s, instead of failing; it opens no port and runs nothing until it holds the
+  // lease, then starts like a fresh coordinator and resumes the running jobs. `cancel` ends
+  // the wait with CANCELLED (avatard: SIGTERM); `on_standby` hears why it waits, each time
+  // that changes. Both are optional and not owned.
+  bool standby = false;
+  double standby_poll_s = 1;
+  const CancelToken* cancel = nullptr;
+  std::function<void(const absl::Status&)> on_standby;
   // Object store: empty keeps the filesystem store under <data_dir>/objects (in distributed
   // mode the coordinator's, served to workers by its StorageService). "s3://BUCKET[/PREFIX]"
   // keeps the bytes in that bucket at s3_endpoint (credentials from AWS_ACCESS_KEY_ID and

@@ -10,6 +10,9 @@
 #include <chrono>
 #include <filesystem>
 #include <future>
+#include <mutex>
+#include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "common/objstore/s3_object_store.h"
@@ -220,6 +223,81 @@ TEST(DistributedTest, CoordinatorLeaseOnPostgres) {
   EXPECT_NE(reason.message().find("lost the coordinator's lease"), std::string::npos);
 }
 
+// A hot standby (ServerOptions::standby) waits while the active coordinator holds the lease,
+// opening no port, and takes over when it stops: it resumes the job the active one was
+// running. The two share a data_dir here (the filesystem object store); past one host they
+// share an S3 bucket instead.
+TEST(DistributedTest, StandbyCoordinatorTakesOverARunningJob) {
+  absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
+  ASSERT_TRUE(pg.ok()) << pg.status();
+  ServerOptions o;
+  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
+  o.job_store_schema = "standby";
+  TempDir dir;
+  TestServer active(o, dir.path());
+
+  ServerOptions s = o;
+  s.standby = true;
+  s.standby_poll_s = 0.2;
+  std::mutex mu;
+  std::vector<std::string> heard;
+  s.on_standby = [&](const absl::Status& why) {
+    std::lock_guard<std::mutex> lock(mu);
+    heard.push_back(absl::StrCat(absl::StatusCodeToString(why.code()), ": ", why.message()));
+  };
+  auto standby = std::async(std::launch::async,
+                            [&] { return std::make_unique<TestServer>(s, dir.path()); });
+  EXPECT_EQ(standby.wait_for(std::chrono::seconds(1)), std::future_status::timeout)
+      << "the standby started while the active coordinator held the lease";
+  const std::string job_id = StartLongJobInIngest(active);
+  EXPECT_EQ(standby.wait_for(std::chrono::seconds(0)), std::future_status::timeout)
+      << "the standby started while the active coordinator held the lease";
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    ASSERT_EQ(heard.size(), 1u);  // told once: the holder did not change
+    EXPECT_NE(heard[0].find("FAILED_PRECONDITION"), std::string::npos) << heard[0];
+    EXPECT_NE(heard[0].find("is held by \"avatard coordinator on"), std::string::npos) << heard[0];
+  }
+
+  const auto stopped_at = std::chrono::steady_clock::now();
+  active.Stop();  // mid-stage, like SIGTERM: the lease is released with its session
+  ASSERT_EQ(standby.wait_for(std::chrono::seconds(20)), std::future_status::ready)
+      << "the standby did not take over";
+  const double takeover_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - stopped_at).count();
+  std::unique_ptr<TestServer> taken_over = standby.get();
+  EXPECT_LT(takeover_s, 10) << "seconds from the active coordinator's stop to the standby's start";
+  ExpectIngestResumedThenCancel(*taken_over, job_id);
+}
+
+// A standby that is told to stop (avatard: SIGTERM) while it waits returns CANCELLED at once,
+// having started nothing; the active coordinator is untouched.
+TEST(DistributedTest, StandbyStopsWaitingWhenCancelled) {
+  absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
+  ASSERT_TRUE(pg.ok()) << pg.status();
+  ServerOptions o;
+  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
+  o.job_store_schema = "standby_cancel";
+  TestServer active(o);
+  TempDir standby_dir;
+  ServerOptions s = o;
+  s.data_dir = standby_dir.path();
+  s.standby = true;
+  CancelToken stop;
+  s.cancel = &stop;
+  auto standby = std::async(std::launch::async, [&] { return StartAvatarServer(s); });
+  EXPECT_EQ(standby.wait_for(std::chrono::seconds(1)), std::future_status::timeout);
+  stop.Cancel();
+  ASSERT_EQ(standby.wait_for(std::chrono::seconds(2)), std::future_status::ready)
+      << "the standby kept waiting after it was cancelled";
+  absl::StatusOr<std::unique_ptr<AvatarServer>> result = standby.get();
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kCancelled) << result.status();
+  EXPECT_NE(result.status().message().find("stopped waiting; the lease"), std::string::npos)
+      << result.status();
+  auto client = active.NewClient();
+  EXPECT_TRUE(client->ListJobs(10).ok());  // the active one still serves
+}
+
 TEST(DistributedTest, JobStoreOptionIsChecked) {
   ServerOptions o;
   o.data_dir = "/tmp/unused";
@@ -240,6 +318,17 @@ TEST(DistributedTest, JobStoreOptionIsChecked) {
   EXPECT_NE(o.Validate().message().find("catalog in PostgreSQL"), std::string::npos);
   o.object_store = "gs://bucket";
   EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+
+  ServerOptions standby;  // the lease a standby waits for lives in PostgreSQL
+  standby.data_dir = "/tmp/unused";
+  standby.standby = true;
+  EXPECT_EQ(standby.Validate().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(standby.Validate().message().find("standby is for a coordinator on a PostgreSQL"),
+            std::string::npos);
+  standby.job_store = "postgresql://avatar@db/avatar";
+  EXPECT_TRUE(standby.Validate().ok()) << standby.Validate();
+  standby.standby_poll_s = 0;
+  EXPECT_EQ(standby.Validate().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(DistributedTest, DistributedModesRequireInternalToken) {
