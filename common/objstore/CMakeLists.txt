@@ -9,7 +9,7 @@ avatar_library(avatar_objstore
 avatar_library(avatar_s3_object_store
   SRCS s3_object_store.cc
   DEPS avatar_objstore avatar_s3 avatar_postgres avatar_util absl::status absl::statusor
-       absl::strings absl::time)
+       absl::strings absl::str_format absl::synchronization absl::time)
 
 if(AVATAR_BUILD_TESTS)
   # Test-only library: backends (memory, fs, S3) register it from their tests.

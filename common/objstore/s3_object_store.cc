@@ -8,10 +8,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <optional>
+#include <thread>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "common/postgres/pg_pool.h"
@@ -174,7 +177,97 @@ class S3ObjectStore : public ObjectStore {
  public:
   S3ObjectStore(S3ObjectStoreOptions options, std::unique_ptr<s3::S3Client> s3,
                 std::unique_ptr<pg::Pool> catalog)
-      : options_(std::move(options)), s3_(std::move(s3)), catalog_(std::move(catalog)) {}
+      : options_(std::move(options)), s3_(std::move(s3)), catalog_(std::move(catalog)) {
+    if (options_.orphan_sweep_interval_s > 0) sweeper_ = std::thread([this] { SweepEvery(); });
+  }
+  ~S3ObjectStore() override {
+    stop_sweeping_.Cancel();
+    stop_.Notify();
+    if (sweeper_.joinable()) sweeper_.join();
+  }
+
+  absl::StatusOr<OrphanSweepStats> SweepOrphans(const OrphanSweepOptions& o) {
+    RETURN_IF_ERROR(o.Validate());
+    const auto cancelled = [&] { return o.cancel != nullptr && o.cancel->cancelled(); };
+    const std::string prefix = absl::StrCat(options_.blob_prefix, "blobs/");
+    const absl::Time old_before = absl::Now() - absl::Seconds(o.min_age_s);
+    OrphanSweepStats stats;
+    std::vector<s3::ListedObject> orphans;
+    // Pass 1: S3's listing merged with the catalog's blob names, both in byte order, the
+    // catalog's from one cursor in a read-only transaction (one snapshot, constant memory).
+    // A blob published after the snapshot is unreferenced here but young, so it is kept.
+    RETURN_IF_ERROR(catalog_->With([&](PGconn* c) -> absl::Status {
+      RETURN_IF_ERROR(pg::ExecSimple(c, "BEGIN READ ONLY", "object catalog: sweep"));
+      absl::Status s = [&]() -> absl::Status {
+        RETURN_IF_ERROR(pg::ExecSimple(
+            c,
+            "DECLARE sweep_blobs NO SCROLL CURSOR FOR SELECT blob COLLATE \"C\" FROM objects"
+            " UNION SELECT blob FROM object_garbage ORDER BY 1",
+            "object catalog: sweep"));
+        std::vector<std::string> refs;
+        size_t next_ref = 0;
+        bool refs_done = false;
+        // The smallest catalog name not below `key`, or null when there is none.
+        const auto ref_at_or_after = [&](const std::string& key) -> absl::StatusOr<const std::string*> {
+          while (true) {
+            for (; next_ref < refs.size(); ++next_ref) {
+              if (refs[next_ref] >= key) return &refs[next_ref];
+            }
+            if (refs_done) return nullptr;
+            Result r(PQexec(c, "FETCH FORWARD 1000 FROM sweep_blobs"));
+            if (!pg::Ok(r)) return pg::PgStatus(c, r, "object catalog: sweep");
+            refs.clear();
+            next_ref = 0;
+            for (int row = 0; row < PQntuples(r.get()); ++row) {
+              refs.push_back(pg::Bytes(r.get(), row, 0));
+            }
+            refs_done = refs.empty();
+          }
+        };
+        std::string token;
+        do {
+          if (cancelled()) return absl::CancelledError("orphan sweep cancelled");
+          ASSIGN_OR_RETURN(s3::ListPage page, s3_->List(prefix, token, o.page_size));
+          for (s3::ListedObject& blob : page.objects) {
+            ++stats.blobs;
+            ASSIGN_OR_RETURN(const std::string* ref, ref_at_or_after(blob.key));
+            if (ref != nullptr && *ref == blob.key) {
+              ++stats.referenced;
+            } else if (blob.last_modified > old_before) {
+              ++stats.young;
+            } else {
+              orphans.push_back(std::move(blob));
+            }
+          }
+          token = std::move(page.next_token);
+        } while (!token.empty());
+        return absl::OkStatus();
+      }();
+      // Read-only: ending it either way changes nothing.
+      const absl::Status end = pg::ExecSimple(c, "ROLLBACK", "object catalog: sweep");
+      return s.ok() ? end : s;
+    }));
+    // The guard: the share of unreferenced blobs among the old ones (referenced or not).
+    const int64_t n = static_cast<int64_t>(orphans.size());
+    const int64_t old_total = stats.blobs - stats.young;
+    if (n > o.guard_min_orphans && n > o.max_orphan_fraction * old_total) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "orphan sweep refused: the catalog (schema %s) names none of %d of the %d blobs "
+          "older than %g s under %s; is this the store's catalog? Nothing was deleted",
+          options_.catalog_schema, n, old_total, o.min_age_s, prefix));
+    }
+    // Pass 2: the deletes.
+    for (const s3::ListedObject& blob : orphans) {
+      if (cancelled()) return absl::CancelledError("orphan sweep cancelled");
+      if (s3_->Delete(blob.key).ok()) {
+        ++stats.deleted;
+        stats.deleted_bytes += blob.size;
+      } else {
+        ++stats.failed;
+      }
+    }
+    return stats;
+  }
 
   absl::StatusOr<std::unique_ptr<ObjectWriter>> NewWriter(absl::string_view key,
                                                           const WriteOptions& options) override {
@@ -349,10 +442,26 @@ class S3ObjectStore : public ObjectStore {
     }
   }
 
+  // The background sweep (orphan_sweep_interval_s > 0): one pass per interval, the first
+  // one interval after opening.
+  void SweepEvery() {
+    OrphanSweepOptions o;
+    o.min_age_s = options_.orphan_min_age_s;
+    o.cancel = &stop_sweeping_;
+    while (!stop_.WaitForNotificationWithTimeout(
+        absl::Seconds(options_.orphan_sweep_interval_s))) {
+      absl::StatusOr<OrphanSweepStats> result = SweepOrphans(o);
+      if (options_.on_orphan_sweep) options_.on_orphan_sweep(result);
+    }
+  }
+
   const S3ObjectStoreOptions options_;
   std::unique_ptr<s3::S3Client> s3_;
   std::unique_ptr<pg::Pool> catalog_;
   std::atomic<int64_t> last_garbage_pass_us_{0};
+  CancelToken stop_sweeping_;
+  absl::Notification stop_;
+  std::thread sweeper_;  // last: started after, and joined before, what it uses
 };
 
 absl::Status S3Writer::Append(absl::string_view data) {
@@ -416,6 +525,29 @@ absl::StatusOr<ObjectInfo> S3Writer::Commit() {
 
 }  // namespace
 
+absl::Status OrphanSweepOptions::Validate() const {
+  if (!(min_age_s >= 0)) return absl::InvalidArgumentError("orphan sweep: min_age_s < 0");
+  if (!(max_orphan_fraction >= 0 && max_orphan_fraction <= 1)) {
+    return absl::InvalidArgumentError("orphan sweep: max_orphan_fraction must be in [0, 1]");
+  }
+  if (guard_min_orphans < 0) {
+    return absl::InvalidArgumentError("orphan sweep: guard_min_orphans < 0");
+  }
+  if (page_size < 1 || page_size > 1000) {
+    return absl::InvalidArgumentError("orphan sweep: page_size must be in 1..1000");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<OrphanSweepStats> SweepOrphanBlobs(ObjectStore& store,
+                                                  const OrphanSweepOptions& options) {
+  auto* s3 = dynamic_cast<S3ObjectStore*>(&store);
+  if (s3 == nullptr) {
+    return absl::InvalidArgumentError("the orphan sweep is for S3 object stores only");
+  }
+  return s3->SweepOrphans(options);
+}
+
 absl::Status S3ObjectStoreOptions::Validate() const {
   RETURN_IF_ERROR(s3.Validate());
   if (!blob_prefix.empty()) {
@@ -432,6 +564,9 @@ absl::Status S3ObjectStoreOptions::Validate() const {
   }
   if (!(retain_replaced_s >= 0)) return absl::InvalidArgumentError("retain_replaced_s < 0");
   if (writer_memory_bytes < 0) return absl::InvalidArgumentError("writer_memory_bytes < 0");
+  if (!(orphan_sweep_interval_s >= 0) || !(orphan_min_age_s >= 0)) {
+    return absl::InvalidArgumentError("orphan_sweep_interval_s and orphan_min_age_s must be >= 0");
+  }
   return absl::OkStatus();
 }
 

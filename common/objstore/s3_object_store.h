@@ -14,12 +14,14 @@
 //   (<schema>.object_garbage);
 // - List, Stat and generations come from the catalog, so they are consistent at once.
 // Objects are at most 5 GiB (one S3 PUT; no multipart uploads). A blob can be orphaned
-// (uploaded, catalog unreachable, the outcome unknown); orphans are never visible and cost
-// only their bytes.
+// (uploaded, then the catalog unreachable or the process gone before it was published);
+// orphans are never visible, and SweepOrphanBlobs (periodically with
+// orphan_sweep_interval_s) deletes the old ones.
 #ifndef AVATAR_COMMON_OBJSTORE_S3_OBJECT_STORE_H_
 #define AVATAR_COMMON_OBJSTORE_S3_OBJECT_STORE_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -27,8 +29,33 @@
 #include "absl/status/statusor.h"
 #include "common/objstore/object_store.h"
 #include "common/s3/s3_client.h"
+#include "common/util/cancel.h"
 
 namespace avatar {
+
+struct OrphanSweepOptions {
+  // Blobs younger than this (by S3's LastModified) are left alone: a writer may have
+  // uploaded one and not yet published it. Far longer than any upload should take.
+  double min_age_s = 24 * 3600;
+  // A guard against a store pointed at the wrong catalog (which would name none of the
+  // bucket's blobs): refuse, deleting nothing, when more than guard_min_orphans old blobs
+  // are unreferenced and they are more than max_orphan_fraction of the old blobs.
+  double max_orphan_fraction = 0.5;
+  int64_t guard_min_orphans = 100;
+  int page_size = 1000;  // S3 listing page (1..1000)
+  const CancelToken* cancel = nullptr;
+
+  absl::Status Validate() const;
+};
+
+struct OrphanSweepStats {
+  int64_t blobs = 0;       // listed under the store's blob prefix
+  int64_t referenced = 0;  // named by the catalog (current, or replaced and still retained)
+  int64_t young = 0;       // unreferenced, younger than min_age_s: kept
+  int64_t deleted = 0;
+  int64_t deleted_bytes = 0;
+  int64_t failed = 0;      // deletes that failed; the next sweep tries again
+};
 
 struct S3ObjectStoreOptions {
   s3::S3ClientOptions s3;
@@ -48,9 +75,23 @@ struct S3ObjectStoreOptions {
   std::string scratch_dir;
   // Create the bucket at open (OK if it exists).
   bool create_bucket = false;
+  // A background SweepOrphanBlobs every this many seconds (0: none), with
+  // orphan_min_age_s; each result goes to on_orphan_sweep when set. One store per bucket
+  // prefix should sweep (avatard: the coordinator's).
+  double orphan_sweep_interval_s = 0;
+  double orphan_min_age_s = 24 * 3600;
+  std::function<void(const absl::StatusOr<OrphanSweepStats>&)> on_orphan_sweep;
 
   absl::Status Validate() const;
 };
+
+// Deletes the blobs under the store's blob prefix that its catalog does not name and that
+// are older than min_age_s. One pass: S3's listing, in key order, merged with the catalog's
+// blob names in the same order (one read-only cursor); then the deletes. INVALID_ARGUMENT if
+// `store` is not an S3 object store or for bad options, FAILED_PRECONDITION when the guard
+// refuses, CANCELLED when options.cancel fires, UNAVAILABLE from S3 or PostgreSQL.
+absl::StatusOr<OrphanSweepStats> SweepOrphanBlobs(ObjectStore& store,
+                                                  const OrphanSweepOptions& options = {});
 
 // Connects the catalog (UNAVAILABLE if PostgreSQL cannot be reached) and, with
 // create_bucket, creates the bucket (UNAVAILABLE / PERMISSION_DENIED from S3).

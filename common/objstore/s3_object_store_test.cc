@@ -4,6 +4,7 @@
 // writers that spill to disk, and unreachable servers.
 #include "common/objstore/s3_object_store.h"
 
+#include <algorithm>
 #include <atomic>
 #include <memory>
 #include <string>
@@ -11,6 +12,8 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "common/objstore/memory_object_store.h"
 #include "common/objstore/object_store_conformance.h"
 #include "common/postgres/postgres_test_server.h"
 #include "common/s3/s3_test_server.h"
@@ -129,6 +132,151 @@ TEST(S3ObjectStoreTest, ReplacedBytesAreRetiredAfterRetention) {
   absl::StatusOr<std::string> now = store->Get("big");
   ASSERT_TRUE(now.ok());
   EXPECT_EQ(*now, "v2");
+}
+
+// Blobs in the bucket under the store's blob prefix.
+std::vector<std::string> BlobsUnder(s3::S3Client& client, const std::string& prefix) {
+  std::vector<std::string> keys;
+  std::string token;
+  do {
+    absl::StatusOr<s3::ListPage> page = client.List(prefix + "blobs/", token);
+    EXPECT_TRUE(page.ok()) << page.status();
+    if (!page.ok()) break;
+    for (const s3::ListedObject& o : page->objects) keys.push_back(o.key);
+    token = page->next_token;
+  } while (!token.empty());
+  return keys;
+}
+
+// Orphans (blobs no catalog row names: an upload whose publish never happened) are deleted
+// once old enough; current blobs, replaced blobs still retained for open readers, young
+// orphans and everything outside the store's blob prefix stay.
+TEST(S3ObjectStoreTest, OrphanSweepDeletesOnlyOldUnreferencedBlobs) {
+  ASSERT_NE(Shared(), nullptr);
+  const std::string name = NewName();
+  const S3ObjectStoreOptions o = OptionsFor(name);
+  std::unique_ptr<ObjectStore> store = Open(o);
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::unique_ptr<s3::S3Client>> client = s3::S3Client::Create(o.s3);
+  ASSERT_TRUE(client.ok()) << client.status();
+  ASSERT_TRUE(store->Put("a", "first a").ok());
+  absl::StatusOr<std::unique_ptr<ObjectReader>> old_reader = store->NewReader("a");
+  ASSERT_TRUE(old_reader.ok());
+  ASSERT_TRUE(store->Put("a", "second a").ok());  // the first blob is retired, kept 600 s
+  ASSERT_TRUE(store->Put("b", "b").ok());
+  const std::vector<std::string> live = BlobsUnder(**client, o.blob_prefix);
+  ASSERT_EQ(live.size(), 3u);
+  const std::vector<std::string> strays = {o.blob_prefix + "blobs/b0000000000000000orphan1",
+                                           o.blob_prefix + "blobs/zzzzzzzzzzzzzzzzorphan2",
+                                           o.blob_prefix + "blobs/m1234orphan3"};
+  for (const std::string& k : strays) ASSERT_TRUE((*client)->Put(k, "lost", Sha256Hex("lost")).ok());
+  const std::string outside = o.blob_prefix + "other/x", other_store = "elsewhere/blobs/y";
+  ASSERT_TRUE((*client)->Put(outside, "x", Sha256Hex("x")).ok());
+  ASSERT_TRUE((*client)->Put(other_store, "y", Sha256Hex("y")).ok());
+
+  OrphanSweepOptions sweep;  // default age: everything here is too young
+  absl::StatusOr<OrphanSweepStats> young = SweepOrphanBlobs(*store, sweep);
+  ASSERT_TRUE(young.ok()) << young.status();
+  EXPECT_EQ(young->blobs, 6);
+  EXPECT_EQ(young->referenced, 3);
+  EXPECT_EQ(young->young, 3);
+  EXPECT_EQ(young->deleted, 0);
+
+  sweep.min_age_s = 0;
+  sweep.page_size = 2;  // the merge across listing pages
+  absl::StatusOr<OrphanSweepStats> swept = SweepOrphanBlobs(*store, sweep);
+  ASSERT_TRUE(swept.ok()) << swept.status();
+  EXPECT_EQ(swept->blobs, 6);
+  EXPECT_EQ(swept->referenced, 3);
+  EXPECT_EQ(swept->deleted, 3);
+  EXPECT_EQ(swept->deleted_bytes, 12);
+  EXPECT_EQ(swept->failed, 0);
+  std::vector<std::string> left = BlobsUnder(**client, o.blob_prefix);
+  std::vector<std::string> expected = live;
+  std::sort(left.begin(), left.end());
+  std::sort(expected.begin(), expected.end());
+  EXPECT_EQ(left, expected);
+  EXPECT_EQ(*store->Get("a"), "second a");
+  EXPECT_EQ(*store->Get("b"), "b");
+  std::string chunk;
+  ASSERT_TRUE((*old_reader)->Read(100, &chunk).ok());  // its retained blob is still there
+  EXPECT_EQ(chunk, "first a");
+  EXPECT_TRUE((*client)->Get(outside).ok());
+  EXPECT_TRUE((*client)->Get(other_store).ok());
+
+  absl::StatusOr<OrphanSweepStats> again = SweepOrphanBlobs(*store, sweep);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->deleted, 0);
+  EXPECT_EQ(again->referenced, 3);
+}
+
+// A store on the wrong catalog (a schema that names none of the prefix's blobs) would take
+// every blob for an orphan: the guard refuses and deletes nothing.
+TEST(S3ObjectStoreTest, OrphanSweepRefusesWhenTheCatalogNamesTooFewBlobs) {
+  ASSERT_NE(Shared(), nullptr);
+  const S3ObjectStoreOptions o = OptionsFor(NewName());
+  std::unique_ptr<ObjectStore> store = Open(o);
+  ASSERT_NE(store, nullptr);
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(store->Put(absl::StrCat("k", i), "v").ok());
+  S3ObjectStoreOptions wrong = o;
+  wrong.catalog_schema = o.catalog_schema + "_empty";
+  std::unique_ptr<ObjectStore> misconfigured = Open(wrong);
+  ASSERT_NE(misconfigured, nullptr);
+  OrphanSweepOptions sweep;
+  sweep.min_age_s = 0;
+  sweep.guard_min_orphans = 2;
+  absl::StatusOr<OrphanSweepStats> refused = SweepOrphanBlobs(*misconfigured, sweep);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition) << refused.status();
+  EXPECT_THAT(refused.status().message(), HasSubstr("Nothing was deleted"));
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(*store->Get(absl::StrCat("k", i)), "v");
+
+  CancelToken cancel;
+  cancel.Cancel();
+  sweep.cancel = &cancel;
+  EXPECT_EQ(SweepOrphanBlobs(*store, sweep).status().code(), absl::StatusCode::kCancelled);
+  sweep.cancel = nullptr;
+  sweep.page_size = 0;
+  EXPECT_EQ(SweepOrphanBlobs(*store, sweep).status().code(), absl::StatusCode::kInvalidArgument);
+  std::unique_ptr<ObjectStore> memory = NewMemoryObjectStore();
+  EXPECT_EQ(SweepOrphanBlobs(*memory).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// With orphan_sweep_interval_s the store sweeps by itself and reports each pass.
+TEST(S3ObjectStoreTest, BackgroundSweepReportsEachPass) {
+  ASSERT_NE(Shared(), nullptr);
+  S3ObjectStoreOptions o = OptionsFor(NewName());
+  std::unique_ptr<ObjectStore> plain = Open(o);
+  ASSERT_NE(plain, nullptr);
+  ASSERT_TRUE(plain->Put("kept", "v").ok());
+  absl::StatusOr<std::unique_ptr<s3::S3Client>> client = s3::S3Client::Create(o.s3);
+  ASSERT_TRUE(client.ok());
+  ASSERT_TRUE((*client)->Put(o.blob_prefix + "blobs/orphan", "lost", Sha256Hex("lost")).ok());
+  o.orphan_sweep_interval_s = 0.2;
+  o.orphan_min_age_s = 0;
+  absl::Mutex mu;
+  std::vector<absl::StatusOr<OrphanSweepStats>> passes;
+  o.on_orphan_sweep = [&](const absl::StatusOr<OrphanSweepStats>& r) {
+    absl::MutexLock lock(&mu);
+    passes.push_back(r);
+  };
+  std::unique_ptr<ObjectStore> sweeping = Open(o);
+  ASSERT_NE(sweeping, nullptr);
+  {
+    absl::MutexLock lock(&mu);
+    ASSERT_TRUE(mu.AwaitWithTimeout(absl::Condition(
+                                        +[](std::vector<absl::StatusOr<OrphanSweepStats>>* p) {
+                                          return p->size() >= 2;
+                                        },
+                                        &passes),
+                                    absl::Seconds(20)));
+    ASSERT_TRUE(passes[0].ok()) << passes[0].status();
+    EXPECT_EQ(passes[0]->deleted, 1);
+    ASSERT_TRUE(passes[1].ok()) << passes[1].status();
+    EXPECT_EQ(passes[1]->deleted, 0);
+    EXPECT_EQ(passes[1]->referenced, 1);
+  }
+  sweeping.reset();  // stops and joins the sweeper
+  EXPECT_EQ(*plain->Get("kept"), "v");
 }
 
 TEST(S3ObjectStoreTest, LargeWritesSpillToDiskAndKeepTheirDigest) {

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "absl/synchronization/mutex.h"
@@ -107,16 +108,37 @@ std::string HmacSha256(absl::string_view key, absl::string_view data) {
   return std::string(reinterpret_cast<char*>(d), n);
 }
 
-std::string UriEncodePath(absl::string_view path) {
+namespace {
+
+// RFC 3986 percent-encoding of everything but the unreserved characters (and '/' in paths),
+// as SigV4 signs it.
+std::string UriEncode(absl::string_view text, bool keep_slash) {
   std::string out;
-  for (unsigned char c : path) {
+  for (unsigned char c : text) {
     if ((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
-        c == '-' || c == '.' || c == '_' || c == '~' || c == '/') {
+        c == '-' || c == '.' || c == '_' || c == '~' || (keep_slash && c == '/')) {
       out.push_back(static_cast<char>(c));
     } else {
       absl::StrAppend(&out, "%", absl::string_view(&"0123456789ABCDEF"[c >> 4], 1),
                       absl::string_view(&"0123456789ABCDEF"[c & 15], 1));
     }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string UriEncodePath(absl::string_view path) { return UriEncode(path, true); }
+
+std::string CanonicalQuery(std::vector<std::pair<std::string, std::string>> params) {
+  for (auto& [name, value] : params) {
+    name = UriEncode(name, false);
+    value = UriEncode(value, false);
+  }
+  std::sort(params.begin(), params.end());
+  std::string out;
+  for (const auto& [name, value] : params) {
+    absl::StrAppend(&out, out.empty() ? "" : "&", name, "=", value);
   }
   return out;
 }
@@ -132,8 +154,9 @@ std::string SigV4Authorization(const SigV4Request& r) {
   absl::StrAppend(&canonical_headers, "x-amz-content-sha256:", r.payload_sha256, "\n",
                   "x-amz-date:", r.amz_date, "\n");
   absl::StrAppend(&signed_headers, ";x-amz-content-sha256;x-amz-date");
-  // Method, path, query (none), headers, signed header names, payload digest.
-  const std::string canonical = absl::StrCat(r.method, "\n", r.encoded_path, "\n\n",
+  // Method, path, query, headers, signed header names, payload digest.
+  const std::string canonical = absl::StrCat(r.method, "\n", r.encoded_path, "\n",
+                                             r.canonical_query, "\n",
                                              canonical_headers, "\n", signed_headers, "\n",
                                              r.payload_sha256);
   const std::string scope = absl::StrCat(day, "/", r.region, "/s3/aws4_request");
@@ -227,6 +250,7 @@ struct S3Client::Call {
   Body* body = nullptr;
   std::string range;  // "bytes=a-b" or ""
   long* http_code = nullptr;  // if set, receives the response's HTTP status
+  std::vector<std::pair<std::string, std::string>> query;  // not yet encoded
 };
 
 namespace {
@@ -266,10 +290,11 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
   const std::string host = HostOf(o.endpoint);
   const std::string date = AmzDate(absl::Now());
   const std::string encoded = UriEncodePath(call.path);
+  const std::string query = CanonicalQuery(call.query);
   const std::string auth = absl::StrCat(
       "Authorization: ",
-      SigV4Authorization({call.method, host, encoded, call.range, call.payload_sha256, date,
-                          o.region, o.access_key_id, o.secret_access_key}));
+      SigV4Authorization({call.method, host, encoded, query, call.range, call.payload_sha256,
+                          date, o.region, o.access_key_id, o.secret_access_key}));
 
   curl_slist* headers = nullptr;
   headers = curl_slist_append(headers, absl::StrCat("Host: ", host).c_str());
@@ -281,7 +306,7 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
   if (!call.range.empty()) {
     headers = curl_slist_append(headers, absl::StrCat("Range: ", call.range).c_str());
   }
-  const std::string url = absl::StrCat(o.endpoint, encoded);
+  const std::string url = absl::StrCat(o.endpoint, encoded, query.empty() ? "" : "?", query);
   curl_easy_setopt(h, CURLOPT_URL, url.c_str());
   curl_easy_setopt(h, CURLOPT_HTTPHEADER, headers);
   curl_easy_setopt(h, CURLOPT_CONNECTTIMEOUT, static_cast<long>(o.connect_timeout_s));
@@ -374,6 +399,86 @@ absl::StatusOr<std::string> S3Client::Get(absl::string_view key, int64_t offset,
     body = length < 0 ? body.substr(offset) : body.substr(offset, length);
   }
   return body;
+}
+
+namespace {
+
+// XML text with its five predefined entities (and numeric ones) replaced.
+std::string XmlUnescape(absl::string_view s) {
+  std::string out;
+  out.reserve(s.size());
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (s[i] != '&') {
+      out.push_back(s[i]);
+      continue;
+    }
+    const size_t end = s.find(';', i);
+    if (end == absl::string_view::npos) {
+      absl::StrAppend(&out, s.substr(i));
+      break;
+    }
+    const absl::string_view entity = s.substr(i + 1, end - i - 1);
+    if (entity == "amp") out.push_back('&');
+    else if (entity == "lt") out.push_back('<');
+    else if (entity == "gt") out.push_back('>');
+    else if (entity == "quot") out.push_back('"');
+    else if (entity == "apos") out.push_back('\'');
+    else if (!entity.empty() && entity[0] == '#') {
+      // Numeric: &#N; or &#xH; (code points below 128: keys here are ASCII or escaped).
+      absl::string_view digits = entity.substr(1);
+      const bool hex = absl::ConsumePrefix(&digits, "x");
+      const long v = std::strtol(std::string(digits).c_str(), nullptr, hex ? 16 : 10);
+      if (v > 0 && v < 128) out.push_back(static_cast<char>(v));
+    } else {
+      absl::StrAppend(&out, s.substr(i, end - i + 1));
+    }
+    i = end;
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<ListPage> S3Client::List(absl::string_view prefix, absl::string_view token,
+                                        int max_keys) {
+  if (max_keys < 1 || max_keys > 1000) {
+    return absl::InvalidArgumentError("S3 list: max_keys must be in 1..1000");
+  }
+  Call call{"GET", absl::StrCat("/", options_.bucket)};
+  call.query = {{"list-type", "2"}, {"prefix", std::string(prefix)},
+                {"max-keys", absl::StrCat(max_keys)}};
+  if (!token.empty()) call.query.emplace_back("continuation-token", std::string(token));
+  std::string body;
+  const std::string what = absl::StrCat("listing ", options_.bucket, "/", prefix);
+  RETURN_IF_ERROR(Run(call, &body, what));
+  if (body.find("<ListBucketResult") == std::string::npos) {
+    return absl::InternalError(absl::StrCat(what, ": the answer is not a ListBucketResult"));
+  }
+  ListPage page;
+  for (size_t at = body.find("<Contents>"); at != std::string::npos;
+       at = body.find("<Contents>", at + 1)) {
+    const size_t end = body.find("</Contents>", at);
+    if (end == std::string::npos) {
+      return absl::InternalError(absl::StrCat(what, ": truncated <Contents>"));
+    }
+    const std::string item = body.substr(at, end - at);
+    ListedObject o;
+    o.key = XmlUnescape(XmlField(item, "Key"));
+    std::string error;
+    if (o.key.empty() || !absl::SimpleAtoi(XmlField(item, "Size"), &o.size) ||
+        !absl::ParseTime(absl::RFC3339_full, XmlField(item, "LastModified"), &o.last_modified,
+                         &error)) {
+      return absl::InternalError(absl::StrCat(what, ": cannot read the entry ", item));
+    }
+    page.objects.push_back(std::move(o));
+  }
+  if (XmlField(body, "IsTruncated") == "true") {
+    page.next_token = XmlUnescape(XmlField(body, "NextContinuationToken"));
+    if (page.next_token.empty()) {
+      return absl::InternalError(absl::StrCat(what, ": truncated, but no continuation token"));
+    }
+  }
+  return page;
 }
 
 absl::Status S3Client::Delete(absl::string_view key) {

@@ -1,6 +1,6 @@
 // A small S3 REST client (libcurl, AWS Signature Version 4, path-style URLs) for the calls
-// the object store needs: put an object from memory or a file, ranged get, delete, and
-// bucket creation for tests and first deployments. Works against AWS S3 and S3-compatible
+// the object store needs: put an object from memory or a file, ranged get, delete, listing
+// (ListObjectsV2, for the orphan sweep), and bucket creation for tests and first deployments. Works against AWS S3 and S3-compatible
 // servers (MinIO, Ceph RGW, s3rver in our tests).
 #ifndef AVATAR_COMMON_S3_S3_CLIENT_H_
 #define AVATAR_COMMON_S3_S3_CLIENT_H_
@@ -8,10 +8,13 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "absl/time/time.h"
 
 namespace avatar::s3 {
 
@@ -30,6 +33,20 @@ struct S3ClientOptions {
   absl::Status Validate() const;
 };
 
+// One object of a listing.
+struct ListedObject {
+  std::string key;
+  int64_t size = 0;
+  absl::Time last_modified;
+};
+
+// One page of a listing: keys in S3's order (UTF-8 binary), and the token of the next page
+// ("" after the last).
+struct ListPage {
+  std::vector<ListedObject> objects;
+  std::string next_token;
+};
+
 class S3Client {
  public:
   // INVALID_ARGUMENT for bad options or missing credentials.
@@ -44,6 +61,11 @@ class S3Client {
   // Bytes [offset, offset + length) (length < 0: to the end). NOT_FOUND if missing.
   absl::StatusOr<std::string> Get(absl::string_view key, int64_t offset = 0,
                                   int64_t length = -1);
+  // One page (ListObjectsV2) of the keys that start with prefix: at most max_keys (1..1000),
+  // after the page whose next_token is `token` ("" for the first page). INTERNAL if the
+  // server's answer cannot be parsed.
+  absl::StatusOr<ListPage> List(absl::string_view prefix, absl::string_view token = "",
+                                int max_keys = 1000);
   // OK whether or not the object existed (S3's DELETE is idempotent).
   absl::Status Delete(absl::string_view key);
   // Creates the bucket; OK if it exists (S3 says BucketAlreadyExists for another account's
@@ -69,6 +91,9 @@ struct SigV4Request {
   std::string method;
   std::string host;          // as sent in the Host header
   std::string encoded_path;  // UriEncodePath("/bucket/key")
+  // The query's name=value pairs, each side UriEncode'd, sorted, joined by '&' ("" for none):
+  // CanonicalQuery() makes it.
+  std::string canonical_query;
   std::string range;         // Range header value or ""
   std::string payload_sha256;
   std::string amz_date;      // YYYYMMDDTHHMMSSZ
@@ -78,6 +103,8 @@ struct SigV4Request {
 };
 // The Authorization header's value.
 std::string SigV4Authorization(const SigV4Request& r);
+// SigV4's canonical query string (also what the URL carries).
+std::string CanonicalQuery(std::vector<std::pair<std::string, std::string>> params);
 
 // SigV4 pieces, exposed for tests: HMAC-SHA256 (raw bytes out), the S3 URI encoding of a
 // path (each byte outside A-Za-z0-9-._~ and '/' as %XX).

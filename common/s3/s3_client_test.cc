@@ -4,11 +4,15 @@
 
 #include <stdlib.h>
 
+#include <algorithm>
 #include <fstream>
 #include <memory>
 #include <random>
 #include <string>
+#include <vector>
 
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "common/s3/s3_test_server.h"
 #include "common/testing/shared_test_server.h"
 #include "common/util/sha256.h"
@@ -80,6 +84,50 @@ TEST(S3ClientTest, PutFileStreamsTheFile) {
   EXPECT_TRUE(*back == data);
 }
 
+// ListObjectsV2 in pages: only the prefix's keys, in order, with sizes and times, across
+// continuation tokens; keys with characters XML and SigV4 must escape come back intact.
+TEST(S3ClientTest, ListPagesThroughAPrefix) {
+  ASSERT_NE(Server(), nullptr);
+  std::unique_ptr<S3Client> c = NewClient("listing");
+  ASSERT_NE(c, nullptr);
+  const absl::Time before = absl::Now() - absl::Seconds(5);
+  std::vector<std::string> keys;
+  for (int i = 0; i < 5; ++i) keys.push_back(absl::StrCat("p/blobs/k", i));
+  keys.push_back("p/blobs/a&b <c>+d=e");
+  for (const std::string& k : keys) {
+    const std::string data(k.size(), 'x');
+    ASSERT_TRUE(c->Put(k, data, Sha256Hex(data)).ok()) << k;
+  }
+  ASSERT_TRUE(c->Put("p/other", "o", Sha256Hex("o")).ok());
+  ASSERT_TRUE(c->Put("q/blobs/k9", "o", Sha256Hex("o")).ok());
+
+  std::vector<ListedObject> all;
+  std::string token;
+  int pages = 0;
+  do {
+    absl::StatusOr<ListPage> page = c->List("p/blobs/", token, /*max_keys=*/2);
+    ASSERT_TRUE(page.ok()) << page.status();
+    EXPECT_LE(page->objects.size(), 2u);
+    all.insert(all.end(), page->objects.begin(), page->objects.end());
+    token = page->next_token;
+    ASSERT_LT(++pages, 10);
+  } while (!token.empty());
+  EXPECT_EQ(pages, 3);
+  std::sort(keys.begin(), keys.end());
+  ASSERT_EQ(all.size(), keys.size());
+  for (size_t i = 0; i < keys.size(); ++i) {
+    EXPECT_EQ(all[i].key, keys[i]);
+    EXPECT_EQ(all[i].size, static_cast<int64_t>(keys[i].size()));
+    EXPECT_GT(all[i].last_modified, before);
+    EXPECT_LT(all[i].last_modified, absl::Now() + absl::Seconds(5));
+  }
+  absl::StatusOr<ListPage> none = c->List("nothing/");
+  ASSERT_TRUE(none.ok()) << none.status();
+  EXPECT_TRUE(none->objects.empty());
+  EXPECT_TRUE(none->next_token.empty());
+  EXPECT_EQ(c->List("p/", "", 0).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(S3ClientTest, UnknownAccessKeyIsPermissionDenied) {
   ASSERT_NE(Server(), nullptr);
   ASSERT_NE(NewClient("secrets"), nullptr);
@@ -110,6 +158,40 @@ TEST(S3ClientTest, SignatureMatchesAwsExample) {
             "AWS4-HMAC-SHA256 Credential=AKIAIOSFODNN7EXAMPLE/20130524/us-east-1/s3/"
             "aws4_request, SignedHeaders=host;range;x-amz-content-sha256;x-amz-date, "
             "Signature=f0e8bdb87c964420e857bd35b5d6ed310bd44f0170aba48dd91039c6036bdb41");
+}
+
+// A query string, as ListObjectsV2 sends one: AWS's published example (GET
+// /?max-keys=2&prefix=J), and a listing whose values SigV4 must encode and sort (the
+// signature botocore 1.29.27 computes for the same request).
+TEST(S3ClientTest, QuerySignatureMatchesAwsExample) {
+  SigV4Request r;
+  r.method = "GET";
+  r.host = "examplebucket.s3.amazonaws.com";
+  r.encoded_path = "/";
+  r.canonical_query = CanonicalQuery({{"prefix", "J"}, {"max-keys", "2"}});
+  EXPECT_EQ(r.canonical_query, "max-keys=2&prefix=J");
+  r.payload_sha256 = Sha256Hex("");
+  r.amz_date = "20130524T000000Z";
+  r.region = "us-east-1";
+  r.access_key_id = "AKIAIOSFODNN7EXAMPLE";
+  r.secret_access_key = "wJalrXUtnFEMI/K7MDENG/bPxRfiCYEXAMPLEKEY";
+  EXPECT_EQ(SigV4Authorization(r),
+            "AWS4-HMAC-SHA256 Credential=AKIAIOSFODNN7EXAMPLE/20130524/us-east-1/s3/"
+            "aws4_request, SignedHeaders=host;x-amz-content-sha256;x-amz-date, "
+            "Signature=34b48302e7b5fa45bde8084f4b7868a86f0a534bc59db6670ed5711ef69dc6f7");
+
+  r.host = "127.0.0.1:4568";
+  r.encoded_path = "/bkt";
+  r.canonical_query = CanonicalQuery({{"list-type", "2"},
+                                      {"prefix", "p/blobs/"},
+                                      {"continuation-token", "a+b="},
+                                      {"max-keys", "2"}});
+  EXPECT_EQ(r.canonical_query,
+            "continuation-token=a%2Bb%3D&list-type=2&max-keys=2&prefix=p%2Fblobs%2F");
+  EXPECT_EQ(SigV4Authorization(r),
+            "AWS4-HMAC-SHA256 Credential=AKIAIOSFODNN7EXAMPLE/20130524/us-east-1/s3/"
+            "aws4_request, SignedHeaders=host;x-amz-content-sha256;x-amz-date, "
+            "Signature=647d44e3803b925c867a0109594831631e372888457236b8bce043296110010b");
 }
 
 TEST(S3ClientTest, UnreachableEndpointIsUnavailable) {

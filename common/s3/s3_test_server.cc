@@ -38,7 +38,10 @@ absl::StatusOr<std::unique_ptr<S3TestServer>> S3TestServer::Start(
   fs::create_directories(s->root_ + "/data");
   ASSIGN_OR_RETURN(s->port_, FreeLoopbackPort());
   const std::string log = s->root_ + "/server.log";
-  ASSIGN_OR_RETURN(s->pid_, SpawnProcess({node, script, "--directory", s->root_ + "/data",
+  // s3rver 3.7 encrypts ListObjectsV2 continuation tokens with DES, which OpenSSL 3 offers
+  // only through its legacy provider: without it every truncated listing is an HTTP 500.
+  ASSIGN_OR_RETURN(s->pid_, SpawnProcess({node, "--openssl-legacy-provider", script,
+                                          "--directory", s->root_ + "/data",
                                           "--address", "127.0.0.1", "--port",
                                           absl::StrCat(s->port_), "--silent"},
                                          "", log));

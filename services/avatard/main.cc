@@ -36,6 +36,11 @@ ABSL_FLAG(std::string, object_store, "",
 ABSL_FLAG(std::string, s3_endpoint, "https://s3.amazonaws.com",
           "S3 endpoint for --object_store=s3://... (e.g. http://minio:9000)");
 ABSL_FLAG(std::string, s3_region, "us-east-1", "S3 region (SigV4 signing scope)");
+ABSL_FLAG(double, orphan_sweep_interval_s, avatar::ServerOptions().orphan_sweep_interval_s,
+          "coordinator with --object_store=s3://...: seconds between sweeps deleting blobs no "
+          "catalog row names (0: never)");
+ABSL_FLAG(double, orphan_min_age_s, avatar::ServerOptions().orphan_min_age_s,
+          "orphan sweep: blobs younger than this are kept (an upload may not be published yet)");
 ABSL_FLAG(std::string, peers, "",
           "coordinator mode: worker addresses, e.g. ingestion=h1:50052,training=h2:50053");
 ABSL_FLAG(std::string, internal_token_file, "",
@@ -98,6 +103,8 @@ int main(int argc, char** argv) {
   options.data_dir = absl::GetFlag(FLAGS_data_dir);
   options.job_store = absl::GetFlag(FLAGS_job_store);
   options.job_store_schema = absl::GetFlag(FLAGS_job_store_schema);
+  options.orphan_sweep_interval_s = absl::GetFlag(FLAGS_orphan_sweep_interval_s);
+  options.orphan_min_age_s = absl::GetFlag(FLAGS_orphan_min_age_s);
   options.object_store = absl::GetFlag(FLAGS_object_store);
   options.s3_endpoint = absl::GetFlag(FLAGS_s3_endpoint);
   options.s3_region = absl::GetFlag(FLAGS_s3_region);

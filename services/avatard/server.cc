@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <iostream>
 
 #include <grpcpp/grpcpp.h>
 
@@ -41,8 +42,23 @@ bool ParseS3Url(const std::string& url, std::string* bucket, std::string* prefix
   return !bucket->empty();
 }
 
-absl::StatusOr<std::unique_ptr<ObjectStore>> OpenS3Store(const ServerOptions& o) {
+// The S3 store; a coordinator's (never a worker's) sweeps the bucket for orphaned blobs.
+absl::StatusOr<std::unique_ptr<ObjectStore>> OpenS3Store(const ServerOptions& o,
+                                                        bool worker_mode) {
   S3ObjectStoreOptions so;
+  if (!worker_mode) {
+    so.orphan_sweep_interval_s = o.orphan_sweep_interval_s;
+    so.orphan_min_age_s = o.orphan_min_age_s;
+    so.on_orphan_sweep = [](const absl::StatusOr<OrphanSweepStats>& r) {
+      if (!r.ok()) {
+        std::cerr << "avatard: orphan sweep: " << r.status() << "\n";
+      } else if (r->deleted > 0 || r->failed > 0) {
+        std::cerr << "avatard: orphan sweep deleted " << r->deleted << " blobs ("
+                  << r->deleted_bytes << " bytes) of " << r->blobs << "; " << r->failed
+                  << " deletes failed\n";
+      }
+    };
+  }
   ParseS3Url(o.object_store, &so.s3.bucket, &so.blob_prefix);
   so.s3.endpoint = o.s3_endpoint;
   so.s3.region = o.s3_region;
@@ -129,7 +145,7 @@ class ServerImpl : public AvatarServer {
       }
     }
     if (!o.object_store.empty()) {
-      ASSIGN_OR_RETURN(objects_, OpenS3Store(o));
+      ASSIGN_OR_RETURN(objects_, OpenS3Store(o, worker_mode));
     } else if (worker_mode) {
       // Workers on their own host use the coordinator's store over gRPC.
       grpc::ChannelArguments args;
@@ -347,6 +363,9 @@ absl::Status ServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         "standby is for a coordinator on a PostgreSQL job_store (the lease it waits for lives "
         "there); a SQLite store has one coordinator by construction");
+  }
+  if (!(orphan_sweep_interval_s >= 0) || !(orphan_min_age_s >= 0)) {
+    return absl::InvalidArgumentError("orphan_sweep_interval_s and orphan_min_age_s must be >= 0");
   }
   if (standby && !(standby_poll_s > 0)) {
     return absl::InvalidArgumentError("standby_poll_s must be > 0");

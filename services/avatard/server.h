@@ -55,6 +55,12 @@ struct ServerOptions {
   std::string object_store;
   std::string s3_endpoint = "https://s3.amazonaws.com";
   std::string s3_region = "us-east-1";
+  // With an s3:// object_store, the coordinator deletes blobs that no catalog row names (an
+  // upload whose publish never happened: the process died, or the catalog's reply was lost)
+  // once they are orphan_min_age_s old, every orphan_sweep_interval_s (0: never). Workers
+  // never sweep. Each pass that deletes something or fails writes one line to stderr.
+  double orphan_sweep_interval_s = 6 * 3600;
+  double orphan_min_age_s = 24 * 3600;
   // Coordinator only, distributed mode: worker addresses by type
   // ("ingestion" -> "host:port", ...). Types left out run in-process.
   std::map<std::string, std::string> worker_addresses;
