@@ -4,10 +4,11 @@
 // catalog started by this binary on loopback: what the S3 store's protocol costs here, not
 // what a real S3 service does). Run:
 //   objstore_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
-// and read the median bytes_per_second.
+// and read the median bytes_per_second (BM_S3OrphanSweep: items_per_second, blobs swept).
 #include <stdlib.h>
 
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -113,16 +114,21 @@ void BM_MemoryPutGet64MiB(benchmark::State& state) {
 }
 BENCHMARK(BM_MemoryPutGet64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// The S3 store on local servers, started once for the whole run.
+// Options for a store on the local servers, started once for the whole run.
+S3ObjectStoreOptions S3Options() {
+  static auto s3 = s3::S3TestServer::Start(AVATAR_SOURCE_DIR);
+  static auto pg = PostgresTestServer::Start();
+  if (!s3.ok() || !pg.ok()) std::abort();
+  S3ObjectStoreOptions o;
+  o.s3 = (*s3)->ClientOptions("bench");
+  o.create_bucket = true;
+  o.catalog_conninfo = (*pg)->conninfo();
+  return o;
+}
+
 ObjectStore& S3Store() {
   static ObjectStore* store = [] {
-    static auto s3 = s3::S3TestServer::Start(AVATAR_SOURCE_DIR);
-    static auto pg = PostgresTestServer::Start();
-    if (!s3.ok() || !pg.ok()) std::abort();
-    S3ObjectStoreOptions o;
-    o.s3 = (*s3)->ClientOptions("bench");
-    o.create_bucket = true;
-    o.catalog_conninfo = (*pg)->conninfo();
+    S3ObjectStoreOptions o = S3Options();
     o.retain_replaced_s = 0;  // overwritten blobs go at once: the bench rewrites one key
     auto opened = OpenS3ObjectStore(o);
     if (!opened.ok()) std::abort();
@@ -164,6 +170,33 @@ void BM_Put32KiB(benchmark::State& state) {
   if (!root.empty()) std::filesystem::remove_all(root);
 }
 BENCHMARK(BM_Put32KiB)->ArgName("s3")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// One orphan sweep (S3 listing merged with the catalog's blob names) over a prefix of N
+// small objects, none old enough to delete: the pass's cost per blob. The objects are written
+// once, before the timing.
+void BM_S3OrphanSweep(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  static std::map<int, ObjectStore*> stores;
+  ObjectStore*& store = stores[n];
+  if (store == nullptr) {
+    S3Store();  // starts the servers
+    S3ObjectStoreOptions o = S3Options();
+    o.blob_prefix = absl::StrCat("sweep", n, "/");
+    o.catalog_schema = absl::StrCat("sweep", n);
+    auto opened = OpenS3ObjectStore(o);
+    if (!opened.ok()) std::abort();
+    store = opened->release();
+    for (int i = 0; i < n; ++i) {
+      if (!store->Put(absl::StrCat("k/", i), "v").ok()) std::abort();
+    }
+  }
+  for (auto _ : state) {
+    auto stats = SweepOrphanBlobs(*store);
+    if (!stats.ok() || stats->referenced != n) state.SkipWithError("sweep failed");
+  }
+  state.SetItemsProcessed(state.iterations() * n);
+}
+BENCHMARK(BM_S3OrphanSweep)->Arg(2000)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace avatar
