@@ -143,17 +143,23 @@ TEST(S3ClientTest, UnknownAccessKeyIsPermissionDenied) {
 // s3rver checks the access key but not SigV4 signatures, so the signature is checked against
 // AWS's published example (GET /test.txt with a Range header; botocore 1.29 signs it the
 // same way).
-TEST(S3ClientTest, SignatureMatchesAwsExample) {
+// The date, region and credentials of AWS's SigV4 examples, with an empty body.
+SigV4Request AwsExampleRequest() {
   SigV4Request r;
-  r.method = "GET";
-  r.host = "examplebucket.s3.amazonaws.com";
-  r.encoded_path = "/test.txt";
-  r.range = "bytes=0-9";
   r.payload_sha256 = Sha256Hex("");
   r.amz_date = "20130524T000000Z";
   r.region = "us-east-1";
   r.access_key_id = "AKIAIOSFODNN7EXAMPLE";
   r.secret_access_key = "wJalrXUtnFEMI/K7MDENG/bPxRfiCYEXAMPLEKEY";
+  return r;
+}
+
+TEST(S3ClientTest, SignatureMatchesAwsExample) {
+  SigV4Request r = AwsExampleRequest();
+  r.method = "GET";
+  r.host = "examplebucket.s3.amazonaws.com";
+  r.encoded_path = "/test.txt";
+  r.range = "bytes=0-9";
   EXPECT_EQ(SigV4Authorization(r),
             "AWS4-HMAC-SHA256 Credential=AKIAIOSFODNN7EXAMPLE/20130524/us-east-1/s3/"
             "aws4_request, SignedHeaders=host;range;x-amz-content-sha256;x-amz-date, "
@@ -164,17 +170,12 @@ TEST(S3ClientTest, SignatureMatchesAwsExample) {
 // /?max-keys=2&prefix=J), and a listing whose values SigV4 must encode and sort (the
 // signature botocore 1.29.27 computes for the same request).
 TEST(S3ClientTest, QuerySignatureMatchesAwsExample) {
-  SigV4Request r;
+  SigV4Request r = AwsExampleRequest();
   r.method = "GET";
   r.host = "examplebucket.s3.amazonaws.com";
   r.encoded_path = "/";
   r.canonical_query = CanonicalQuery({{"prefix", "J"}, {"max-keys", "2"}});
   EXPECT_EQ(r.canonical_query, "max-keys=2&prefix=J");
-  r.payload_sha256 = Sha256Hex("");
-  r.amz_date = "20130524T000000Z";
-  r.region = "us-east-1";
-  r.access_key_id = "AKIAIOSFODNN7EXAMPLE";
-  r.secret_access_key = "wJalrXUtnFEMI/K7MDENG/bPxRfiCYEXAMPLEKEY";
   EXPECT_EQ(SigV4Authorization(r),
             "AWS4-HMAC-SHA256 Credential=AKIAIOSFODNN7EXAMPLE/20130524/us-east-1/s3/"
             "aws4_request, SignedHeaders=host;x-amz-content-sha256;x-amz-date, "

@@ -25,6 +25,14 @@ namespace {
 
 constexpr char kInternalToken[] = "cluster-secret-0123456789";
 
+// A coordinator (mode "all") whose job store is `schema` on the test's PostgreSQL server.
+ServerOptions OnPostgres(const PostgresTestServer& pg, const std::string& schema) {
+  ServerOptions o;
+  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", pg.port(), "/postgres");
+  o.job_store_schema = schema;
+  return o;
+}
+
 struct Cluster {
   explicit Cluster(const std::string& worker_token = kInternalToken) {
     const std::string coordinator_addr = absl::StrCat("127.0.0.1:", PickUnusedPort());
@@ -109,9 +117,7 @@ TEST(DistributedTest, UnreachableWorkerRetriesThenFailsUnavailable) {
 TEST(DistributedTest, CoordinatorOnPostgresResumesJobAfterRestart) {
   absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
   ASSERT_TRUE(pg.ok()) << pg.status();
-  ServerOptions options;
-  options.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
-  options.job_store_schema = "coordinator";
+  ServerOptions options = OnPostgres(**pg, "coordinator");
   TestServer server(options);
   const std::string job_id = StartLongJobInIngest(server);
   server.Restart();  // shutdown mid-stage, then a new coordinator on the same database
@@ -146,9 +152,7 @@ TEST(DistributedTest, CoordinatorAndWorkerOnS3AndPostgres) {
   ::setenv("AWS_ACCESS_KEY_ID", bucket.access_key_id.c_str(), 1);
   ::setenv("AWS_SECRET_ACCESS_KEY", bucket.secret_access_key.c_str(), 1);
 
-  ServerOptions shared;
-  shared.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
-  shared.job_store_schema = "cluster";
+  ServerOptions shared = OnPostgres(**pg, "cluster");
   shared.object_store = "s3://avatar-cluster/prod";
   shared.s3_endpoint = (*s3)->endpoint();
   shared.internal_token = kInternalToken;
@@ -197,9 +201,7 @@ TEST(DistributedTest, CoordinatorAndWorkerOnS3AndPostgres) {
 TEST(DistributedTest, CoordinatorLeaseOnPostgres) {
   absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
   ASSERT_TRUE(pg.ok()) << pg.status();
-  ServerOptions o;
-  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
-  o.job_store_schema = "leased";
+  ServerOptions o = OnPostgres(**pg, "leased");
   TempDir first_dir, second_dir;
   o.data_dir = first_dir.path();
   absl::StatusOr<std::unique_ptr<AvatarServer>> first = StartAvatarServer(o);
@@ -230,9 +232,7 @@ TEST(DistributedTest, CoordinatorLeaseOnPostgres) {
 TEST(DistributedTest, StandbyCoordinatorTakesOverARunningJob) {
   absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
   ASSERT_TRUE(pg.ok()) << pg.status();
-  ServerOptions o;
-  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
-  o.job_store_schema = "standby";
+  ServerOptions o = OnPostgres(**pg, "standby");
   TempDir dir;
   TestServer active(o, dir.path());
 
@@ -275,9 +275,7 @@ TEST(DistributedTest, StandbyCoordinatorTakesOverARunningJob) {
 TEST(DistributedTest, StandbyStopsWaitingWhenCancelled) {
   absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
   ASSERT_TRUE(pg.ok()) << pg.status();
-  ServerOptions o;
-  o.job_store = absl::StrCat("postgresql://avatar@127.0.0.1:", (*pg)->port(), "/postgres");
-  o.job_store_schema = "standby_cancel";
+  ServerOptions o = OnPostgres(**pg, "standby_cancel");
   TestServer active(o);
   TempDir standby_dir;
   ServerOptions s = o;
