@@ -240,7 +240,8 @@ class S3ObjectStore : public ObjectStore {
             }
           }
           token = std::move(page.next_token);
-        } while (!token.empty());
+          // Bounded memory: the rest waits for the next pass.
+        } while (!token.empty() && static_cast<int64_t>(orphans.size()) < o.max_deletes);
         return absl::OkStatus();
       }();
       // Read-only: ending it either way changes nothing.
@@ -536,6 +537,7 @@ absl::Status OrphanSweepOptions::Validate() const {
   if (page_size < 1 || page_size > 1000) {
     return absl::InvalidArgumentError("orphan sweep: page_size must be in 1..1000");
   }
+  if (max_deletes < 1) return absl::InvalidArgumentError("orphan sweep: max_deletes < 1");
   return absl::OkStatus();
 }
 

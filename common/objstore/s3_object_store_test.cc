@@ -204,7 +204,21 @@ TEST(S3ObjectStoreTest, OrphanSweepDeletesOnlyOldUnreferencedBlobs) {
   EXPECT_TRUE((*client)->Get(outside).ok());
   EXPECT_TRUE((*client)->Get(other_store).ok());
 
+  // At most max_deletes orphans per pass: two strays, two passes.
+  for (const std::string& k : {strays[0], strays[1]}) {
+    ASSERT_TRUE((*client)->Put(k, "lost", Sha256Hex("lost")).ok());
+  }
+  sweep.max_deletes = 1;
+  absl::StatusOr<OrphanSweepStats> first = SweepOrphanBlobs(*store, sweep);
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_EQ(first->deleted, 1);
+  EXPECT_LT(first->blobs, 5);  // it stopped listing once it had one
+  sweep.max_deletes = 100;
   absl::StatusOr<OrphanSweepStats> again = SweepOrphanBlobs(*store, sweep);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->deleted, 1);
+  EXPECT_EQ(again->referenced, 3);
+  again = SweepOrphanBlobs(*store, sweep);
   ASSERT_TRUE(again.ok()) << again.status();
   EXPECT_EQ(again->deleted, 0);
   EXPECT_EQ(again->referenced, 3);
