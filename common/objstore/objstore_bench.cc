@@ -148,6 +148,15 @@ void BM_S3PutGet64MiB(benchmark::State& state) {
 }
 BENCHMARK(BM_S3PutGet64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// Writes alone: 64 MiB in 1 MiB appends, committed (the upload path's cost to the store).
+void BM_S3Put64MiB(benchmark::State& state) {
+  ObjectStore& store = S3Store();
+  const std::string chunk(kAppendBytes, 'x');
+  for (auto _ : state) PutObject(store, "bench/object", chunk, state);
+  state.SetBytesProcessed(state.iterations() * kObjectBytes);
+}
+BENCHMARK(BM_S3Put64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 // One 32 KiB object (an extracted JPEG frame's size) per iteration, new keys: arg 0 the
 // filesystem store (fsync), 1 the S3 store.
 void BM_Put32KiB(benchmark::State& state) {
