@@ -1,12 +1,7 @@
 #include "common/objstore/s3_object_store.h"
 
-#include <stdlib.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <atomic>
-#include <cstdio>
-#include <filesystem>
 #include <optional>
 #include <thread>
 #include <utility>
@@ -32,9 +27,6 @@ using pg::T;
 constexpr int kCatalogVersion = 1;
 constexpr int64_t kReadWindowBytes = int64_t{1} << 20;  // bytes fetched per ranged GET
 constexpr int kGarbagePerPass = 32;
-// S3's limit for one PUT; larger objects would need a multipart upload (not built: uploads
-// are capped at 2 GiB by default).
-constexpr int64_t kMaxSinglePutBytes = int64_t{5} << 30;
 
 std::string CatalogV1(const std::string& s) {
   return absl::StrCat(
@@ -112,26 +104,28 @@ class S3ObjectStore;
 
 class S3Writer : public ObjectWriter {
  public:
-  S3Writer(S3ObjectStore* store, std::string key, WriteOptions options)
-      : store_(store), key_(std::move(key)), options_(std::move(options)) {}
-  ~S3Writer() override {
-    if (file_ != nullptr) std::fclose(file_);
-    if (!path_.empty()) ::unlink(path_.c_str());
-  }
+  S3Writer(S3ObjectStore* store, std::string key, WriteOptions options);
+  ~S3Writer() override;
 
   absl::Status Append(absl::string_view data) override;
   int64_t size() const override { return size_; }
   absl::StatusOr<ObjectInfo> Commit() override;
 
  private:
+  // Sends buffer_ as the next part, starting the multipart upload with the first.
+  absl::Status SendPart();
+
   S3ObjectStore* store_;
   const std::string key_;
   const WriteOptions options_;
+  const std::string blob_;
   Sha256 hash_;
   int64_t size_ = 0;
-  std::string buffer_;  // until it outgrows writer_memory_bytes
-  std::string path_;    // then this file
-  FILE* file_ = nullptr;
+  std::string buffer_;  // at most part_bytes: the whole object, or the part not yet sent
+  std::string upload_id_;            // once the object outgrew one part
+  std::vector<std::string> etags_;   // of the parts sent
+  absl::Status failed_;              // a part that failed fails the writer
+  bool assembled_ = false;
   bool done_ = false;
 };
 
@@ -465,61 +459,76 @@ class S3ObjectStore : public ObjectStore {
   std::thread sweeper_;  // last: started after, and joined before, what it uses
 };
 
+S3Writer::S3Writer(S3ObjectStore* store, std::string key, WriteOptions options)
+    : store_(store),
+      key_(std::move(key)),
+      options_(std::move(options)),
+      blob_(store->NewBlobName()) {}
+
+S3Writer::~S3Writer() {
+  // Dropped or failed before its upload was assembled: free the parts S3 stored.
+  if (!upload_id_.empty() && !assembled_) {
+    store_->s3()->AbortMultipartUpload(blob_, upload_id_).IgnoreError();
+  }
+}
+
 absl::Status S3Writer::Append(absl::string_view data) {
   if (done_) return absl::FailedPreconditionError("writer already committed");
-  if (size_ + static_cast<int64_t>(data.size()) > kMaxSinglePutBytes) {
+  RETURN_IF_ERROR(failed_);
+  const int64_t part = store_->options().part_bytes;
+  if (size_ + static_cast<int64_t>(data.size()) > part * s3::kMaxMultipartParts) {
     return absl::ResourceExhaustedError(absl::StrCat(
-        "object \"", key_, "\" would pass 5 GiB, the largest single S3 PUT; multipart "
-        "uploads are not supported"));
+        "object \"", key_, "\" would pass ", s3::kMaxMultipartParts, " parts of ", part,
+        " bytes, the most one S3 multipart upload takes (S3ObjectStoreOptions::part_bytes)"));
   }
   hash_.Update(data);
   size_ += static_cast<int64_t>(data.size());
-  if (file_ == nullptr && static_cast<int64_t>(buffer_.size() + data.size()) >
-                              store_->options().writer_memory_bytes) {
-    const std::string dir = store_->options().scratch_dir.empty()
-                                ? std::filesystem::temp_directory_path().string()
-                                : store_->options().scratch_dir;
-    std::string pattern = dir + "/avatar_s3_writer_XXXXXX";
-    const int fd = ::mkstemp(pattern.data());
-    if (fd < 0) return absl::InternalError(absl::StrCat("cannot create a spill file in ", dir));
-    path_ = pattern;
-    file_ = ::fdopen(fd, "wb");
-    if (file_ == nullptr || std::fwrite(buffer_.data(), 1, buffer_.size(), file_) != buffer_.size()) {
-      return absl::InternalError(absl::StrCat("cannot write spill file ", path_));
+  while (!data.empty()) {
+    // A full buffer goes out only once more bytes follow, so the last part is never empty
+    // and an object of exactly part_bytes is one PUT.
+    if (static_cast<int64_t>(buffer_.size()) == part) {
+      failed_ = SendPart();
+      RETURN_IF_ERROR(failed_);
     }
-    std::string().swap(buffer_);
+    const size_t take = std::min(data.size(), static_cast<size_t>(part) - buffer_.size());
+    buffer_.append(data.data(), take);
+    data.remove_prefix(take);
   }
-  if (file_ != nullptr) {
-    if (std::fwrite(data.data(), 1, data.size(), file_) != data.size()) {
-      return absl::InternalError(absl::StrCat("cannot write spill file ", path_));
-    }
-  } else {
-    buffer_.append(data.data(), data.size());
+  return absl::OkStatus();
+}
+
+absl::Status S3Writer::SendPart() {
+  s3::S3Client* s3 = store_->s3();
+  if (upload_id_.empty()) {
+    ASSIGN_OR_RETURN(upload_id_, s3->CreateMultipartUpload(blob_));
   }
+  ASSIGN_OR_RETURN(std::string etag,
+                   s3->UploadPart(blob_, upload_id_, static_cast<int>(etags_.size()) + 1,
+                                  buffer_, Sha256Hex(buffer_)));
+  etags_.push_back(std::move(etag));
+  buffer_.clear();
   return absl::OkStatus();
 }
 
 absl::StatusOr<ObjectInfo> S3Writer::Commit() {
   if (done_) return absl::FailedPreconditionError("writer already committed");
   done_ = true;
+  RETURN_IF_ERROR(failed_);
   const std::string sha256 = hash_.HexDigest();
-  const std::string blob = store_->NewBlobName();
-  if (file_ != nullptr) {
-    if (std::fclose(file_) != 0) {
-      file_ = nullptr;
-      return absl::InternalError(absl::StrCat("cannot write spill file ", path_));
-    }
-    file_ = nullptr;
-    RETURN_IF_ERROR(store_->s3()->PutFile(blob, path_, size_, sha256));
+  if (upload_id_.empty()) {
+    RETURN_IF_ERROR(store_->s3()->Put(blob_, buffer_, sha256));
   } else {
-    RETURN_IF_ERROR(store_->s3()->Put(blob, buffer_, sha256));
+    RETURN_IF_ERROR(SendPart());
+    RETURN_IF_ERROR(store_->s3()->CompleteMultipartUpload(blob_, upload_id_, etags_));
+    assembled_ = true;
   }
-  absl::StatusOr<ObjectInfo> info = store_->Publish(key_, blob, size_, sha256, options_);
+  std::string().swap(buffer_);
+  absl::StatusOr<ObjectInfo> info = store_->Publish(key_, blob_, size_, sha256, options_);
   // A refused write (lost race, bad precondition) takes its blob back; an unknown outcome
   // (the catalog's reply lost) leaves it, as it may be the published one.
   if (!info.ok() && !absl::IsUnavailable(info.status()) &&
       !absl::IsDeadlineExceeded(info.status())) {
-    store_->s3()->Delete(blob).IgnoreError();
+    store_->s3()->Delete(blob_).IgnoreError();
   }
   return info;
 }
@@ -565,7 +574,11 @@ absl::Status S3ObjectStoreOptions::Validate() const {
         "the S3 object store needs a PostgreSQL catalog: set catalog_conninfo");
   }
   if (!(retain_replaced_s >= 0)) return absl::InvalidArgumentError("retain_replaced_s < 0");
-  if (writer_memory_bytes < 0) return absl::InvalidArgumentError("writer_memory_bytes < 0");
+  if (part_bytes < s3::kMinPartBytes || part_bytes > s3::kMaxPartBytes) {
+    return absl::InvalidArgumentError(absl::StrCat("part_bytes = ", part_bytes, " must be in [",
+                                                   s3::kMinPartBytes, ", ", s3::kMaxPartBytes,
+                                                   "] (S3's part sizes)"));
+  }
   if (!(orphan_sweep_interval_s >= 0) || !(orphan_min_age_s >= 0)) {
     return absl::InvalidArgumentError("orphan_sweep_interval_s and orphan_min_age_s must be >= 0");
   }

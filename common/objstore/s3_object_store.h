@@ -13,10 +13,15 @@
 //   blobs stay for retain_replaced_s, then a later write or delete removes them
 //   (<schema>.object_garbage);
 // - List, Stat and generations come from the catalog, so they are consistent at once.
-// Objects are at most 5 GiB (one S3 PUT; no multipart uploads). A blob can be orphaned
+// A writer holds at most part_bytes in memory: an object that fits is one PUT at Commit; a
+// larger one is a multipart upload whose parts go out while the writer is appended to, and
+// is assembled at Commit (objects up to 10,000 parts: 156 GiB at the default 16 MiB). A
+// writer dropped or failed before Commit aborts its upload. A blob can be orphaned
 // (uploaded, then the catalog unreachable or the process gone before it was published);
 // orphans are never visible, and SweepOrphanBlobs (periodically with
-// orphan_sweep_interval_s) deletes the old ones.
+// orphan_sweep_interval_s) deletes the old ones. A process killed mid-upload leaves the
+// upload's parts, which no listing shows: on AWS the bucket needs a lifecycle rule that
+// aborts incomplete multipart uploads (MinIO purges them after 24 h by itself; README.md).
 #ifndef AVATAR_COMMON_OBJSTORE_S3_OBJECT_STORE_H_
 #define AVATAR_COMMON_OBJSTORE_S3_OBJECT_STORE_H_
 
@@ -35,7 +40,8 @@ namespace avatar {
 
 struct OrphanSweepOptions {
   // Blobs younger than this (by S3's LastModified) are left alone: a writer may have
-  // uploaded one and not yet published it. Far longer than any upload should take.
+  // uploaded one and not yet published it. Far longer than any upload should take: a
+  // multipart upload's LastModified is when it started (on AWS), not when it was assembled.
   double min_age_s = 24 * 3600;
   // A guard against a store pointed at the wrong catalog (which would name none of the
   // bucket's blobs): refuse, deleting nothing, when more than guard_min_orphans old blobs
@@ -72,10 +78,10 @@ struct S3ObjectStoreOptions {
   int catalog_pool_size = 4;
   // How long a replaced or deleted object's bytes stay readable by readers opened before.
   double retain_replaced_s = 600;
-  // A writer keeps this much in memory, then spills to a file under scratch_dir (default:
-  // the system temporary directory).
-  int64_t writer_memory_bytes = int64_t{8} << 20;
-  std::string scratch_dir;
+  // A writer buffers this much (the memory it holds); larger objects go as multipart
+  // uploads in parts of this size. S3 takes 5 MiB (s3::kMinPartBytes) to 5 GiB per part and
+  // 10,000 parts, so this also caps an object at 10,000 x part_bytes.
+  int64_t part_bytes = int64_t{16} << 20;
   // Create the bucket at open (OK if it exists).
   bool create_bucket = false;
   // A background SweepOrphanBlobs every this many seconds (0: none), with

@@ -1,11 +1,12 @@
 // The S3 object store against real servers this test starts on loopback: s3rver for the
 // bytes, PostgreSQL for the catalog. The shared conformance suite, then what only a shared
 // store has: two stores (hosts) on one bucket and catalog, retention of replaced bytes,
-// writers that spill to disk, and unreachable servers.
+// large writers (multipart uploads), and unreachable servers.
 #include "common/objstore/s3_object_store.h"
 
 #include <algorithm>
 #include <atomic>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <thread>
@@ -293,25 +294,92 @@ TEST(S3ObjectStoreTest, BackgroundSweepReportsEachPass) {
   EXPECT_EQ(*plain->Get("kept"), "v");
 }
 
-TEST(S3ObjectStoreTest, LargeWritesSpillToDiskAndKeepTheirDigest) {
+// Parts s3rver holds for multipart uploads not yet completed, in every bucket (its files
+// ._S3rver_uploads/<upload id>/<part number>).
+int StoredParts() {
+  int n = 0;
+  std::error_code ec;
+  for (auto it = std::filesystem::recursive_directory_iterator(Shared()->s3->data_dir(), ec);
+       !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
+    const std::filesystem::path& p = it->path();
+    const std::string name = p.filename().string();  // a part is its number ("1.md5": its digest)
+    if (it->is_regular_file() && p.parent_path().parent_path().filename() == "._S3rver_uploads" &&
+        !name.empty() && std::all_of(name.begin(), name.end(), ::isdigit)) {
+      ++n;
+    }
+  }
+  return n;
+}
+
+// Appends `data` in 300,000-byte pieces (not a divisor of any part size).
+void AppendInPieces(ObjectWriter& w, const std::string& data) {
+  for (size_t i = 0; i < data.size(); i += 300000) {
+    ASSERT_TRUE(w.Append(absl::string_view(data).substr(i, 300000)).ok());
+  }
+}
+
+// An object past part_bytes streams out as a multipart upload while it is written: its full
+// parts are on the server before Commit, nothing is visible until then, and the assembled
+// object reads back across the part boundaries with the digest of all its bytes. One of
+// exactly part_bytes is a single PUT.
+TEST(S3ObjectStoreTest, LargeWritesStreamAsMultipartUploads) {
   ASSERT_NE(Shared(), nullptr);
   S3ObjectStoreOptions o = OptionsFor(NewName());
-  o.writer_memory_bytes = 64 << 10;
+  o.part_bytes = s3::kMinPartBytes;
   std::unique_ptr<ObjectStore> store = Open(o);
   ASSERT_NE(store, nullptr);
-  const std::string data = Pattern(5 << 20, 2);
+  const size_t part = o.part_bytes;
+  const std::string data = Pattern(2 * part + 777, 2);
+  const int parts_before = StoredParts();
   auto writer = store->NewWriter("videos/v/source");
   ASSERT_TRUE(writer.ok());
-  for (size_t i = 0; i < data.size(); i += 300000) {
-    ASSERT_TRUE((*writer)->Append(absl::string_view(data).substr(i, 300000)).ok());
-  }
+  AppendInPieces(**writer, data);
+  EXPECT_EQ(StoredParts(), parts_before + 2);  // the last 777 bytes wait for Commit
+  EXPECT_EQ(store->Stat("videos/v/source").status().code(), absl::StatusCode::kNotFound);
   absl::StatusOr<ObjectInfo> info = (*writer)->Commit();
   ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(StoredParts(), parts_before);  // assembled
   EXPECT_EQ(info->size, static_cast<int64_t>(data.size()));
   EXPECT_EQ(info->sha256, Sha256Hex(data));
-  absl::StatusOr<std::string> back = store->Get("videos/v/source", {1 << 20, 2 << 20});
-  ASSERT_TRUE(back.ok()) << back.status();
-  EXPECT_TRUE(*back == data.substr(1 << 20, 2 << 20));
+  absl::StatusOr<std::string> all = store->Get("videos/v/source");
+  ASSERT_TRUE(all.ok()) << all.status();
+  EXPECT_TRUE(*all == data);
+  const int64_t at = static_cast<int64_t>(part) - 100, length = static_cast<int64_t>(part) + 200;
+  absl::StatusOr<std::string> seam = store->Get("videos/v/source", {at, length});
+  ASSERT_TRUE(seam.ok()) << seam.status();
+  EXPECT_TRUE(*seam == data.substr(part - 100, part + 200));
+
+  const std::string one_part = Pattern(part, 3);
+  auto exact = store->NewWriter("videos/v/exact");
+  ASSERT_TRUE(exact.ok());
+  AppendInPieces(**exact, one_part);
+  EXPECT_EQ(StoredParts(), parts_before);
+  absl::StatusOr<ObjectInfo> exact_info = (*exact)->Commit();
+  ASSERT_TRUE(exact_info.ok()) << exact_info.status();
+  EXPECT_EQ(exact_info->sha256, Sha256Hex(one_part));
+  EXPECT_TRUE(*store->Get("videos/v/exact") == one_part);
+}
+
+// A large writer dropped before Commit publishes nothing and leaves no blob in the listing
+// the orphan sweep reads (it aborts its upload; s3rver 3.7 has no AbortMultipartUpload, so
+// the parts themselves are not seen to go here).
+TEST(S3ObjectStoreTest, ADroppedLargeWriterPublishesNothing) {
+  ASSERT_NE(Shared(), nullptr);
+  S3ObjectStoreOptions o = OptionsFor(NewName());
+  o.part_bytes = s3::kMinPartBytes;
+  std::unique_ptr<ObjectStore> store = Open(o);
+  ASSERT_NE(store, nullptr);
+  {
+    auto writer = store->NewWriter("videos/v/source");
+    ASSERT_TRUE(writer.ok());
+    AppendInPieces(**writer, Pattern(2 * o.part_bytes + 1, 4));
+  }
+  EXPECT_EQ(store->Stat("videos/v/source").status().code(), absl::StatusCode::kNotFound);
+  OrphanSweepOptions sweep;
+  sweep.min_age_s = 0;
+  absl::StatusOr<OrphanSweepStats> stats = SweepOrphanBlobs(*store, sweep);
+  ASSERT_TRUE(stats.ok()) << stats.status();
+  EXPECT_EQ(stats->blobs, 0);
 }
 
 TEST(S3ObjectStoreTest, UnreachableServersAreUnavailable) {
@@ -344,6 +412,13 @@ TEST(S3ObjectStoreTest, OptionsAreChecked) {
   EXPECT_THAT(o.Validate().message(), HasSubstr("must end in '/'"));
   o.blob_prefix = "../x/";
   EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+  o.blob_prefix = "";
+  o.part_bytes = s3::kMinPartBytes - 1;  // S3 refuses parts this small
+  EXPECT_THAT(o.Validate().message(), HasSubstr("part_bytes"));
+  o.part_bytes = s3::kMaxPartBytes + 1;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("part_bytes"));
+  o.part_bytes = s3::kMaxPartBytes;
+  EXPECT_TRUE(o.Validate().ok());
 }
 
 }  // namespace

@@ -54,9 +54,58 @@ std::string XmlField(const std::string& xml, absl::string_view tag) {
   return xml.substr(a + open.size(), b - a - open.size());
 }
 
+// XML text with its five predefined entities (and numeric ones) replaced.
+std::string XmlUnescape(absl::string_view s) {
+  std::string out;
+  out.reserve(s.size());
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (s[i] != '&') {
+      out.push_back(s[i]);
+      continue;
+    }
+    const size_t end = s.find(';', i);
+    if (end == absl::string_view::npos) {
+      absl::StrAppend(&out, s.substr(i));
+      break;
+    }
+    const absl::string_view entity = s.substr(i + 1, end - i - 1);
+    if (entity == "amp") out.push_back('&');
+    else if (entity == "lt") out.push_back('<');
+    else if (entity == "gt") out.push_back('>');
+    else if (entity == "quot") out.push_back('"');
+    else if (entity == "apos") out.push_back('\'');
+    else if (!entity.empty() && entity[0] == '#') {
+      // Numeric: &#N; or &#xH; (code points below 128: keys here are ASCII or escaped).
+      absl::string_view digits = entity.substr(1);
+      const bool hex = absl::ConsumePrefix(&digits, "x");
+      const long v = std::strtol(std::string(digits).c_str(), nullptr, hex ? 16 : 10);
+      if (v > 0 && v < 128) out.push_back(static_cast<char>(v));
+    } else {
+      absl::StrAppend(&out, s.substr(i, end - i + 1));
+    }
+    i = end;
+  }
+  return out;
+}
+
+// XML text with &, <, >, " and ' as entities.
+std::string XmlEscape(absl::string_view s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&apos;"; break;
+      default: out.push_back(c);
+    }
+  }
+  return out;
+}
+
 struct Body {
-  absl::string_view data;  // memory source, or
-  FILE* file = nullptr;    // a file source
+  absl::string_view data;
   int64_t size = 0;
   int64_t sent = 0;
 };
@@ -64,7 +113,6 @@ struct Body {
 size_t ReadBody(char* out, size_t size, size_t n, void* user) {
   Body* b = static_cast<Body*>(user);
   const size_t want = size * n;
-  if (b->file != nullptr) return std::fread(out, 1, want, b->file);
   const size_t left = static_cast<size_t>(b->size - b->sent);
   const size_t k = std::min(want, left);
   std::memcpy(out, b->data.data() + b->sent, k);
@@ -76,16 +124,22 @@ size_t ReadBody(char* out, size_t size, size_t n, void* user) {
 int SeekBody(void* user, curl_off_t offset, int origin) {
   Body* b = static_cast<Body*>(user);
   if (origin != SEEK_SET || offset < 0 || offset > b->size) return CURL_SEEKFUNC_FAIL;
-  if (b->file != nullptr) {
-    return std::fseek(b->file, static_cast<long>(offset), SEEK_SET) == 0 ? CURL_SEEKFUNC_OK
-                                                                          : CURL_SEEKFUNC_FAIL;
-  }
   b->sent = offset;
   return CURL_SEEKFUNC_OK;
 }
 
 size_t WriteBody(char* in, size_t size, size_t n, void* user) {
   static_cast<std::string*>(user)->append(in, size * n);
+  return size * n;
+}
+
+// Keeps the ETag response header's value (quotes included, as Complete sends it back).
+size_t ReadHeader(char* in, size_t size, size_t n, void* user) {
+  absl::string_view line(in, size * n);
+  if (absl::StartsWithIgnoreCase(line, "etag:")) {
+    line.remove_prefix(5);
+    *static_cast<std::string*>(user) = std::string(absl::StripAsciiWhitespace(line));
+  }
   return size * n;
 }
 
@@ -250,6 +304,7 @@ struct S3Client::Call {
   Body* body = nullptr;
   std::string range;  // "bytes=a-b" or ""
   long* http_code = nullptr;  // if set, receives the response's HTTP status
+  std::string* etag = nullptr;  // if set, receives the response's ETag header
   std::vector<std::pair<std::string, std::string>> query;  // not yet encoded
 };
 
@@ -306,6 +361,9 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
   if (!call.range.empty()) {
     headers = curl_slist_append(headers, absl::StrCat("Range: ", call.range).c_str());
   }
+  if (call.method == "POST") {
+    headers = curl_slist_append(headers, "Content-Type: application/xml");
+  }
   const std::string url = absl::StrCat(o.endpoint, encoded, query.empty() ? "" : "?", query);
   curl_easy_setopt(h, CURLOPT_URL, url.c_str());
   curl_easy_setopt(h, CURLOPT_HTTPHEADER, headers);
@@ -322,8 +380,17 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
     curl_easy_setopt(h, CURLOPT_SEEKDATA, call.body);
     curl_easy_setopt(h, CURLOPT_INFILESIZE_LARGE,
                      static_cast<curl_off_t>(call.body ? call.body->size : 0));
+  } else if (call.method == "POST") {
+    curl_easy_setopt(h, CURLOPT_POST, 1L);
+    curl_easy_setopt(h, CURLOPT_POSTFIELDS, call.body ? call.body->data.data() : "");
+    curl_easy_setopt(h, CURLOPT_POSTFIELDSIZE_LARGE,
+                     static_cast<curl_off_t>(call.body ? call.body->size : 0));
   } else if (call.method == "DELETE") {
     curl_easy_setopt(h, CURLOPT_CUSTOMREQUEST, "DELETE");
+  }
+  if (call.etag != nullptr) {
+    curl_easy_setopt(h, CURLOPT_HEADERFUNCTION, ReadHeader);
+    curl_easy_setopt(h, CURLOPT_HEADERDATA, call.etag);
   }
   char error[CURL_ERROR_SIZE] = {0};
   curl_easy_setopt(h, CURLOPT_ERRORBUFFER, error);
@@ -363,17 +430,72 @@ absl::Status S3Client::Put(absl::string_view key, absl::string_view data,
   return s;
 }
 
-absl::Status S3Client::PutFile(absl::string_view key, const std::string& path, int64_t size,
-                               absl::string_view sha256_hex) {
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (f == nullptr) return absl::InternalError(absl::StrCat("cannot open ", path));
-  Body body;
-  body.file = f;
-  body.size = size;
-  Call call{"PUT", absl::StrCat("/", options_.bucket, "/", key), std::string(sha256_hex), &body};
+absl::StatusOr<std::string> S3Client::CreateMultipartUpload(absl::string_view key) {
+  Call call{"POST", absl::StrCat("/", options_.bucket, "/", key)};
+  call.query = {{"uploads", ""}};
   std::string response;
-  absl::Status s = Run(call, &response, absl::StrCat("putting ", key));
-  std::fclose(f);
+  const std::string what = absl::StrCat("starting a multipart upload of ", key);
+  RETURN_IF_ERROR(Run(call, &response, what));
+  std::string id = XmlUnescape(XmlField(response, "UploadId"));
+  if (id.empty()) return absl::InternalError(absl::StrCat(what, ": no UploadId in the answer"));
+  return id;
+}
+
+absl::StatusOr<std::string> S3Client::UploadPart(absl::string_view key,
+                                                 absl::string_view upload_id, int part_number,
+                                                 absl::string_view data,
+                                                 absl::string_view sha256_hex) {
+  const std::string what = absl::StrCat("uploading part ", part_number, " of ", key);
+  if (part_number < 1 || part_number > kMaxMultipartParts) {
+    return absl::InvalidArgumentError(absl::StrCat(what, ": part numbers are 1..", kMaxMultipartParts));
+  }
+  Body body;
+  body.data = data;
+  body.size = static_cast<int64_t>(data.size());
+  Call call{"PUT", absl::StrCat("/", options_.bucket, "/", key), std::string(sha256_hex), &body};
+  call.query = {{"partNumber", absl::StrCat(part_number)}, {"uploadId", std::string(upload_id)}};
+  std::string etag;
+  call.etag = &etag;
+  std::string response;
+  RETURN_IF_ERROR(Run(call, &response, what));
+  if (etag.empty()) return absl::InternalError(absl::StrCat(what, ": no ETag in the answer"));
+  return etag;
+}
+
+absl::Status S3Client::CompleteMultipartUpload(absl::string_view key,
+                                               absl::string_view upload_id,
+                                               const std::vector<std::string>& etags) {
+  const std::string what = absl::StrCat("completing the multipart upload of ", key);
+  if (etags.empty()) return absl::InvalidArgumentError(absl::StrCat(what, ": no parts"));
+  std::string xml = "<CompleteMultipartUpload>";
+  for (size_t i = 0; i < etags.size(); ++i) {
+    absl::StrAppend(&xml, "<Part><PartNumber>", i + 1, "</PartNumber><ETag>",
+                    XmlEscape(etags[i]), "</ETag></Part>");
+  }
+  xml += "</CompleteMultipartUpload>";
+  Body body;
+  body.data = xml;
+  body.size = static_cast<int64_t>(xml.size());
+  Call call{"POST", absl::StrCat("/", options_.bucket, "/", key), Sha256Hex(xml), &body};
+  call.query = {{"uploadId", std::string(upload_id)}};
+  std::string response;
+  RETURN_IF_ERROR(Run(call, &response, what));
+  if (response.find("<CompleteMultipartUploadResult") == std::string::npos) {
+    const std::string code = XmlField(response, "Code");
+    return absl::InternalError(absl::StrCat(
+        what, ": the server did not assemble it", code.empty() ? "" : ": ", code,
+        XmlField(response, "Message").empty() ? "" : ": ", XmlField(response, "Message")));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status S3Client::AbortMultipartUpload(absl::string_view key, absl::string_view upload_id) {
+  Call call{"DELETE", absl::StrCat("/", options_.bucket, "/", key)};
+  call.query = {{"uploadId", std::string(upload_id)}};
+  std::string response;
+  absl::Status s =
+      Run(call, &response, absl::StrCat("aborting the multipart upload of ", key));
+  if (absl::IsNotFound(s)) return absl::OkStatus();  // NoSuchUpload: already gone
   return s;
 }
 
@@ -401,43 +523,6 @@ absl::StatusOr<std::string> S3Client::Get(absl::string_view key, int64_t offset,
   return body;
 }
 
-namespace {
-
-// XML text with its five predefined entities (and numeric ones) replaced.
-std::string XmlUnescape(absl::string_view s) {
-  std::string out;
-  out.reserve(s.size());
-  for (size_t i = 0; i < s.size(); ++i) {
-    if (s[i] != '&') {
-      out.push_back(s[i]);
-      continue;
-    }
-    const size_t end = s.find(';', i);
-    if (end == absl::string_view::npos) {
-      absl::StrAppend(&out, s.substr(i));
-      break;
-    }
-    const absl::string_view entity = s.substr(i + 1, end - i - 1);
-    if (entity == "amp") out.push_back('&');
-    else if (entity == "lt") out.push_back('<');
-    else if (entity == "gt") out.push_back('>');
-    else if (entity == "quot") out.push_back('"');
-    else if (entity == "apos") out.push_back('\'');
-    else if (!entity.empty() && entity[0] == '#') {
-      // Numeric: &#N; or &#xH; (code points below 128: keys here are ASCII or escaped).
-      absl::string_view digits = entity.substr(1);
-      const bool hex = absl::ConsumePrefix(&digits, "x");
-      const long v = std::strtol(std::string(digits).c_str(), nullptr, hex ? 16 : 10);
-      if (v > 0 && v < 128) out.push_back(static_cast<char>(v));
-    } else {
-      absl::StrAppend(&out, s.substr(i, end - i + 1));
-    }
-    i = end;
-  }
-  return out;
-}
-
-}  // namespace
 
 absl::StatusOr<ListPage> S3Client::List(absl::string_view prefix, absl::string_view token,
                                         int max_keys) {

@@ -1,7 +1,8 @@
 // A small S3 REST client (libcurl, AWS Signature Version 4, path-style URLs) for the calls
-// the object store needs: put an object from memory or a file, ranged get, delete, listing
-// (ListObjectsV2, for the orphan sweep), and bucket creation for tests and first deployments. Works against AWS S3 and S3-compatible
-// servers (MinIO, Ceph RGW, s3rver in our tests).
+// the object store needs: put an object (in one request, or as a multipart upload), ranged
+// get, delete, listing (ListObjectsV2, for the orphan sweep), and bucket creation for tests
+// and first deployments. Works against AWS S3 and S3-compatible servers (MinIO, Ceph RGW,
+// s3rver in our tests).
 #ifndef AVATAR_COMMON_S3_S3_CLIENT_H_
 #define AVATAR_COMMON_S3_S3_CLIENT_H_
 
@@ -17,6 +18,12 @@
 #include "absl/time/time.h"
 
 namespace avatar::s3 {
+
+// S3's multipart limits: parts per upload, and the size of each part (the last may be
+// smaller than the minimum).
+inline constexpr int kMaxMultipartParts = 10000;
+inline constexpr int64_t kMinPartBytes = int64_t{5} << 20;
+inline constexpr int64_t kMaxPartBytes = int64_t{5} << 30;
 
 struct S3ClientOptions {
   // Scheme, host and port: "https://s3.eu-west-1.amazonaws.com", "http://minio:9000".
@@ -53,11 +60,23 @@ class S3Client {
   static absl::StatusOr<std::unique_ptr<S3Client>> Create(const S3ClientOptions& options);
   ~S3Client();
 
-  // PUT of the bytes; sha256_hex is the body's digest (avatar::Sha256Hex) (signed, so the server rejects a body
-  // that arrives changed).
+  // PUT of the bytes; sha256_hex is the body's digest (avatar::Sha256Hex) (signed, so the
+  // server rejects a body that arrives changed).
   absl::Status Put(absl::string_view key, absl::string_view data, absl::string_view sha256_hex);
-  absl::Status PutFile(absl::string_view key, const std::string& path, int64_t size,
-                       absl::string_view sha256_hex);
+
+  // Multipart upload, for objects past one PUT's 5 GiB and for bytes sent while they are
+  // produced. Create returns the upload's id. UploadPart sends part part_number (1..10,000;
+  // on AWS every part but the last must be >= 5 MiB; its body signed like Put) and returns
+  // its ETag. Complete assembles parts 1..n in order from their ETags (INTERNAL when the
+  // server's answer is not a CompleteMultipartUploadResult: S3 can report a failed assembly
+  // in a 200). Abort drops an unfinished upload's stored parts.
+  absl::StatusOr<std::string> CreateMultipartUpload(absl::string_view key);
+  absl::StatusOr<std::string> UploadPart(absl::string_view key, absl::string_view upload_id,
+                                         int part_number, absl::string_view data,
+                                         absl::string_view sha256_hex);
+  absl::Status CompleteMultipartUpload(absl::string_view key, absl::string_view upload_id,
+                                       const std::vector<std::string>& etags);
+  absl::Status AbortMultipartUpload(absl::string_view key, absl::string_view upload_id);
   // Bytes [offset, offset + length) (length < 0: to the end). NOT_FOUND if missing.
   absl::StatusOr<std::string> Get(absl::string_view key, int64_t offset = 0,
                                   int64_t length = -1);

@@ -5,7 +5,6 @@
 #include <stdlib.h>
 
 #include <algorithm>
-#include <fstream>
 #include <memory>
 #include <random>
 #include <string>
@@ -71,17 +70,44 @@ TEST(S3ClientTest, PutGetRangesAndDelete) {
   EXPECT_TRUE(c->CreateBucket().ok());  // already ours
 }
 
-TEST(S3ClientTest, PutFileStreamsTheFile) {
+// A multipart upload: parts sent out of order are assembled by number, across their
+// boundaries, and the object appears only once the upload is completed.
+TEST(S3ClientTest, MultipartUploadAssemblesPartsInOrder) {
   ASSERT_NE(Server(), nullptr);
-  std::unique_ptr<S3Client> c = NewClient("files");
+  std::unique_ptr<S3Client> c = NewClient("multipart");
   ASSERT_NE(c, nullptr);
-  const std::string data = RandomBytes(5 << 20, 2);
-  const std::string path = NewTestDir("s3") + "/body";
-  std::ofstream(path, std::ios::binary).write(data.data(), data.size());
-  ASSERT_TRUE(c->PutFile("big", path, data.size(), Sha256Hex(data)).ok());
-  absl::StatusOr<std::string> back = c->Get("big");
+  const size_t part = kMinPartBytes;
+  const std::string data = RandomBytes(2 * part + 1234, 3);
+  const std::string parts[3] = {data.substr(0, part), data.substr(part, part),
+                                data.substr(2 * part)};
+  absl::StatusOr<std::string> id = c->CreateMultipartUpload("mp/object");
+  ASSERT_TRUE(id.ok()) << id.status();
+  EXPECT_FALSE(id->empty());
+  std::vector<std::string> etags(3);
+  for (int n : {2, 3, 1}) {
+    const std::string& body = parts[n - 1];
+    absl::StatusOr<std::string> etag = c->UploadPart("mp/object", *id, n, body, Sha256Hex(body));
+    ASSERT_TRUE(etag.ok()) << etag.status();
+    EXPECT_FALSE(etag->empty());
+    etags[n - 1] = *etag;
+  }
+  EXPECT_EQ(c->Get("mp/object").status().code(), absl::StatusCode::kNotFound);
+  ASSERT_TRUE(c->CompleteMultipartUpload("mp/object", *id, etags).ok());
+  absl::StatusOr<std::string> back = c->Get("mp/object");
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_TRUE(*back == data);
+  absl::StatusOr<std::string> seam = c->Get("mp/object", part - 10, 20);
+  ASSERT_TRUE(seam.ok()) << seam.status();
+  EXPECT_EQ(*seam, data.substr(part - 10, 20));
+
+  EXPECT_EQ(c->UploadPart("mp/object", *id, 0, "x", Sha256Hex("x")).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(c->UploadPart("mp/object", *id, kMaxMultipartParts + 1, "x", Sha256Hex("x"))
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(c->CompleteMultipartUpload("mp/other", *id, {}).code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 // ListObjectsV2 in pages: only the prefix's keys, in order, with sizes and times, across

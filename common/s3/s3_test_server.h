@@ -26,6 +26,8 @@ class S3TestServer {
   // Client options for `bucket` on this server, with its credentials.
   S3ClientOptions ClientOptions(const std::string& bucket) const;
   std::string endpoint() const;
+  // Where s3rver keeps its buckets (for tests that look at what it stored).
+  std::string data_dir() const { return root_ + "/data"; }
 
  private:
   S3TestServer() = default;

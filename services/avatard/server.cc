@@ -64,9 +64,6 @@ absl::StatusOr<std::unique_ptr<ObjectStore>> OpenS3Store(const ServerOptions& o,
   so.s3.region = o.s3_region;
   so.catalog_conninfo = o.job_store;
   so.catalog_schema = o.job_store_schema;
-  so.scratch_dir = (std::filesystem::path(o.data_dir) / "scratch").string();
-  std::error_code ec;
-  std::filesystem::create_directories(so.scratch_dir, ec);
   return OpenS3ObjectStore(so);
 }
 
