@@ -2,8 +2,8 @@
 # server (s3rver) for tests.
 avatar_library(avatar_s3
   SRCS s3_client.cc
-  DEPS avatar_util CURL::libcurl OpenSSL::Crypto absl::status absl::statusor absl::strings
-       absl::synchronization absl::time)
+  DEPS avatar_util CURL::libcurl OpenSSL::Crypto absl::random_random absl::status
+       absl::statusor absl::strings absl::synchronization absl::time)
 
 avatar_library(avatar_s3_test_server
   SRCS s3_test_server.cc

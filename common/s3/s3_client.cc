@@ -5,6 +5,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <cstdlib>
@@ -12,6 +13,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/random/random.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -246,6 +248,10 @@ absl::Status S3ClientOptions::Validate() const {
   if (connect_timeout_s < 1 || request_timeout_s < 1) {
     return absl::InvalidArgumentError("S3 timeouts must be >= 1 s");
   }
+  if (max_attempts < 1 || !(retry_base_s >= 0) || !(retry_max_s >= retry_base_s)) {
+    return absl::InvalidArgumentError(
+        "S3 retries: max_attempts must be >= 1 and 0 <= retry_base_s <= retry_max_s");
+  }
   return absl::OkStatus();
 }
 
@@ -412,10 +418,25 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
 
 absl::Status S3Client::Run(const Call& call, std::string* response_body,
                            absl::string_view what) {
-  CURL* h = handles_->Take();
-  if (h == nullptr) return absl::ResourceExhaustedError("curl_easy_init failed");
-  absl::Status s = Perform(options_, h, call, response_body, what);
-  handles_->Give(h);
+  absl::Status s;
+  int attempt = 1;
+  for (;; ++attempt) {
+    CURL* h = handles_->Take();
+    if (h == nullptr) return absl::ResourceExhaustedError("curl_easy_init failed");
+    response_body->clear();
+    if (call.body != nullptr) call.body->sent = 0;
+    if (call.etag != nullptr) call.etag->clear();
+    s = Perform(options_, h, call, response_body, what);
+    handles_->Give(h);
+    if (s.ok() || !absl::IsUnavailable(s) || attempt >= options_.max_attempts) break;
+    const double backoff =
+        std::min(options_.retry_max_s, options_.retry_base_s * std::pow(2.0, attempt - 1));
+    thread_local absl::BitGen jitter;
+    absl::SleepFor(absl::Seconds(backoff * absl::Uniform(jitter, 0.5, 1.0)));
+  }
+  if (!s.ok() && attempt > 1) {
+    return absl::Status(s.code(), absl::StrCat(s.message(), " (", attempt, " attempts)"));
+  }
   return s;
 }
 
@@ -479,7 +500,13 @@ absl::Status S3Client::CompleteMultipartUpload(absl::string_view key,
   Call call{"POST", absl::StrCat("/", options_.bucket, "/", key), Sha256Hex(xml), &body};
   call.query = {{"uploadId", std::string(upload_id)}};
   std::string response;
-  RETURN_IF_ERROR(Run(call, &response, what));
+  absl::Status sent = Run(call, &response, what);
+  if (absl::IsNotFound(sent) && absl::StrContains(sent.message(), "NoSuchUpload") &&
+      absl::StrContains(sent.message(), "attempts)")) {
+    // An earlier attempt may have assembled it and lost the reply: then the object is there.
+    if (Get(key, 0, 1).ok()) return absl::OkStatus();
+  }
+  RETURN_IF_ERROR(sent);
   if (response.find("<CompleteMultipartUploadResult") == std::string::npos) {
     const std::string code = XmlField(response, "Code");
     return absl::InternalError(absl::StrCat(

@@ -36,6 +36,14 @@ struct S3ClientOptions {
   int connect_timeout_s = 10;
   // Whole-request bound; large bodies need it generous (2 GiB at 50 MB/s is ~40 s).
   int request_timeout_s = 600;
+  // Attempts per request: one that fails as UNAVAILABLE (no connection, a connection cut,
+  // HTTP 500/502/503/504/429: S3's "try again") is sent again after an exponential backoff
+  // (retry_base_s x 2^k, at most retry_max_s, randomised to 50-100 %). Every request this
+  // client sends is safe to repeat: blob keys are never reused, parts are replaced by number,
+  // and a completion whose reply was lost is recognised (CompleteMultipartUpload). 1: none.
+  int max_attempts = 4;
+  double retry_base_s = 0.2;
+  double retry_max_s = 5;
 
   absl::Status Validate() const;
 };
@@ -98,7 +106,8 @@ class S3Client {
  private:
   struct Handles;
   explicit S3Client(S3ClientOptions options);
-  // Signs and sends one request on a pooled handle; fills *response_body.
+  // Signs and sends one request on a pooled handle, again while it is UNAVAILABLE (up to
+  // max_attempts); fills *response_body.
   absl::Status Run(const Call& call, std::string* response_body, absl::string_view what);
   S3ClientOptions options_;
   std::unique_ptr<Handles> handles_;  // pooled curl handles (connection reuse)

@@ -8,6 +8,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -23,6 +24,7 @@ namespace avatar::s3 {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 S3TestServer* Server() {
   return SharedTestServer<S3TestServer>("s3rver",
@@ -234,6 +236,48 @@ TEST(S3ClientTest, UnreachableEndpointIsUnavailable) {
   EXPECT_THAT(r.status().message(), HasSubstr("127.0.0.1:1"));
 }
 
+// While S3 is unreachable a request is retried with backoff, and succeeds once the server
+// is back; with one attempt it fails at once. Its own server, stopped and restarted on the
+// same port and data.
+TEST(S3ClientTest, RetriesUntilTheServerIsBack) {
+  auto server = S3TestServer::Start(AVATAR_SOURCE_DIR);
+  ASSERT_TRUE(server.ok()) << server.status();
+  S3ClientOptions o = (*server)->ClientOptions("retries");
+  o.max_attempts = 10;
+  o.retry_base_s = 0.1;
+  o.retry_max_s = 1;
+  auto c = S3Client::Create(o);
+  ASSERT_TRUE(c.ok()) << c.status();
+  ASSERT_TRUE((*c)->CreateBucket().ok());
+  ASSERT_TRUE((*c)->Put("k", "value", Sha256Hex("value")).ok());
+  o.max_attempts = 1;
+  auto once = S3Client::Create(o);
+  ASSERT_TRUE(once.ok()) << once.status();
+
+  ASSERT_TRUE((*server)->Stop().ok());
+  absl::StatusOr<std::string> down = (*once)->Get("k");
+  EXPECT_EQ(down.status().code(), absl::StatusCode::kUnavailable) << down.status();
+  EXPECT_THAT(down.status().message(), Not(HasSubstr("attempts")));
+  absl::Status restarted;
+  std::thread restart([&] {
+    absl::SleepFor(absl::Milliseconds(300));
+    restarted = (*server)->Restart();
+  });
+  absl::StatusOr<std::string> back = (*c)->Get("k");  // refused until s3rver listens again
+  restart.join();
+  ASSERT_TRUE(restarted.ok()) << restarted;
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(*back, "value");
+
+  o.max_attempts = 3;
+  auto few = S3Client::Create(o);
+  ASSERT_TRUE(few.ok()) << few.status();
+  ASSERT_TRUE((*server)->Stop().ok());
+  absl::Status gave_up = (*few)->Put("k2", "v", Sha256Hex("v"));
+  EXPECT_EQ(gave_up.code(), absl::StatusCode::kUnavailable) << gave_up;
+  EXPECT_THAT(gave_up.message(), HasSubstr("(3 attempts)"));
+}
+
 TEST(S3ClientTest, OptionsAreChecked) {
   S3ClientOptions o;
   o.endpoint = "s3.amazonaws.com";
@@ -244,6 +288,12 @@ TEST(S3ClientTest, OptionsAreChecked) {
   EXPECT_THAT(o.Validate().message(), HasSubstr("lowercase"));
   o.bucket = "fine-bucket";
   EXPECT_TRUE(o.Validate().ok());
+  o.max_attempts = 0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("max_attempts"));
+  o.max_attempts = 2;
+  o.retry_max_s = 0.01;  // below retry_base_s
+  EXPECT_THAT(o.Validate().message(), HasSubstr("retry_base_s"));
+  o.retry_max_s = 5;
   ::unsetenv("AWS_ACCESS_KEY_ID");
   ::unsetenv("AWS_SECRET_ACCESS_KEY");
   auto c = S3Client::Create(o);

@@ -32,24 +32,30 @@ absl::StatusOr<std::unique_ptr<S3TestServer>> S3TestServer::Start(
   }
   if (node.empty()) return absl::FailedPreconditionError("node is not installed (scripts/setup)");
   std::unique_ptr<S3TestServer> s(new S3TestServer());
+  s->node_ = node;
+  s->script_ = script;
   std::string pattern = (fs::temp_directory_path() / "avatar_s3_XXXXXX").string();
   if (::mkdtemp(pattern.data()) == nullptr) return absl::InternalError("mkdtemp failed");
   s->root_ = pattern;
   fs::create_directories(s->root_ + "/data");
   ASSIGN_OR_RETURN(s->port_, FreeLoopbackPort());
-  const std::string log = s->root_ + "/server.log";
+  RETURN_IF_ERROR(s->Launch());
+  return s;
+}
+
+absl::Status S3TestServer::Launch() {
+  const std::string log = root_ + "/server.log";
   // s3rver 3.7 encrypts ListObjectsV2 continuation tokens with DES, which OpenSSL 3 offers
   // only through its legacy provider: without it every truncated listing is an HTTP 500.
-  ASSIGN_OR_RETURN(s->pid_, SpawnProcess({node, "--openssl-legacy-provider", script,
-                                          "--directory", s->root_ + "/data",
-                                          "--address", "127.0.0.1", "--port",
-                                          absl::StrCat(s->port_), "--silent"},
-                                         "", log));
+  ASSIGN_OR_RETURN(pid_, SpawnProcess({node_, "--openssl-legacy-provider", script_,
+                                       "--directory", root_ + "/data", "--address",
+                                       "127.0.0.1", "--port", absl::StrCat(port_), "--silent"},
+                                      "", log));
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
   while (std::chrono::steady_clock::now() < deadline) {
-    if (LoopbackPortAccepts(s->port_)) return s;
-    if (!ProcessRunning(s->pid_)) {
-      s->pid_ = -1;
+    if (LoopbackPortAccepts(port_)) return absl::OkStatus();
+    if (!ProcessRunning(pid_)) {
+      pid_ = -1;
       return absl::InternalError(absl::StrCat("s3rver exited at start: ", FileTail(log)));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -58,8 +64,19 @@ absl::StatusOr<std::unique_ptr<S3TestServer>> S3TestServer::Start(
       absl::StrCat("s3rver did not accept connections within 30 s: ", FileTail(log)));
 }
 
+absl::Status S3TestServer::Stop() {
+  absl::Status s = StopProcess(pid_, SIGTERM, 10);
+  pid_ = -1;
+  return s;
+}
+
+absl::Status S3TestServer::Restart() {
+  RETURN_IF_ERROR(Stop());
+  return Launch();
+}
+
 S3TestServer::~S3TestServer() {
-  StopProcess(pid_, SIGTERM, 10).IgnoreError();
+  Stop().IgnoreError();
   std::error_code ignored;
   if (!root_.empty()) fs::remove_all(root_, ignored);
 }

@@ -28,9 +28,15 @@ class S3TestServer {
   std::string endpoint() const;
   // Where s3rver keeps its buckets (for tests that look at what it stored).
   std::string data_dir() const { return root_ + "/data"; }
+  // Stops the server (connections are then refused), and starts it again on the same port
+  // and data, for tests of what clients do while S3 is unreachable.
+  absl::Status Stop();
+  absl::Status Restart();
 
  private:
   S3TestServer() = default;
+  absl::Status Launch();
+  std::string node_, script_;
   std::string root_;
   int port_ = 0;
   pid_t pid_ = -1;
