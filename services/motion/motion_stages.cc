@@ -241,7 +241,9 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
   ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
   ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
-  ASSIGN_OR_RETURN(auto seg_model, deepfake::DeepfakeModel::Load(*ctx.store, model_key));
+  const int streams = ChainStreams(options.chain_streams);
+  ASSIGN_OR_RETURN(auto seg_model, deepfake::DeepfakeModel::Load(*ctx.store, model_key,
+                                                                 ChainModelThreads(streams)));
   ASSIGN_OR_RETURN(std::string regressor_key, ctx.Input("regress.model"));
   ASSIGN_OR_RETURN(std::string regressor_bytes, ctx.store->Get(regressor_key));
   ASSIGN_OR_RETURN(auto regressor, regress::Regressor::FromBytes(regressor_bytes, options.regressor.num_threads));
@@ -274,13 +276,15 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   const int kBatch = TorchCpuCacheInstalled() ? 32 : std::clamp(65536 / (res * res), 1, 32);
   std::vector<regress::Prediction> predictions;
   double chain_s = 0;
-  for (size_t i = 0; i < crops.size(); i += kBatch) {
+  // One batch per stream at a time, so progress and cancellation come between them.
+  const size_t group = static_cast<size_t>(kBatch) * streams;
+  for (size_t i = 0; i < crops.size(); i += group) {
     RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
-    const size_t end = std::min(crops.size(), i + kBatch);
+    const size_t end = std::min(crops.size(), i + group);
     std::vector<cv::Mat> batch(crops.begin() + i, crops.begin() + end);
     const auto t0 = std::chrono::steady_clock::now();
     ASSIGN_OR_RETURN(regress::Embeddings e,
-                     SegmentationEmbeddings(*seg_model, batch, kBatch, kind));
+                     SegmentationEmbeddings(*seg_model, batch, kBatch, kind, streams));
     ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e));
     chain_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     predictions.insert(predictions.end(), p.begin(), p.end());
@@ -321,6 +325,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"regressor_chain_ms_per_frame", per_frame_ms},
                      {"regressor_chain_frames_per_s", per_frame_ms > 0 ? 1e3 / per_frame_ms : 0.0},
                      {"chain_batch", kBatch},
+                     {"chain_streams", streams},
                      {"chain_precision", seg_model->is_int8() ? "int8" : "float"},
                      {"model_resolution", res},
                      {"marker_calibration", {{"applied", !calibration.IsZero()}}}});

@@ -111,6 +111,11 @@ struct MotionStageOptions {
   // int8, at 1.5-2.1x the chain's frames/s (docs/PERFORMANCE.md, session 16).
   bool regressor_int8 = true;
   deepfake::Int8Options int8;
+  // The regressor's chain runs this many batches at once, each stream one torch thread
+  // (SegmentationEmbeddings); 0: one per core. On the 2-vCPU VM two streams ran the 128²
+  // int8 chain at 40-45 frames/s where one two-threaded chain ran at 27-43
+  // (regress_chain_bench, docs/PERFORMANCE.md, session 18). 1: one chain on all cores.
+  int chain_streams = 0;
   // Pseudo-labels for stage 3 (regressor.real_label_weight > 0): the landmark solver's pose
   // and weights on the training frames whose fit RMS is at most this (fraction of the IOD).
   double real_label_max_rms_iod = 0.1;

@@ -10,12 +10,14 @@
 //                       [--benchmark_enable_random_interleaving=true]  (on a noisy VM)
 //
 // The fourth argument is the chain's precision: 0 float, 1 D_S in int8 (DeepfakeModel::Int8,
-// the service default, MotionStageOptions::regressor_int8), 2 E and D_S in int8.
+// the service default, MotionStageOptions::regressor_int8), 2 E and D_S in int8; the fifth
+// the streams (MotionStageOptions::chain_streams: 2, one per core, is the default here).
 #include <benchmark/benchmark.h>
 
 #include <cstring>
 #include <map>
 #include <memory>
+#include <tuple>
 
 #include "common/deepfake/model.h"
 #include "common/deepfake/trainer.h"
@@ -37,10 +39,10 @@ std::vector<cv::Mat> RandomCrops(int n, int res) {
   return out;
 }
 
-const deepfake::DeepfakeModel& Model(int res, int precision) {
+const deepfake::DeepfakeModel& Model(int res, int precision, int threads) {
   static auto* models =
-      new std::map<std::pair<int, int>, std::unique_ptr<deepfake::DeepfakeModel>>;
-  auto& m = (*models)[{res, precision}];
+      new std::map<std::tuple<int, int, int>, std::unique_ptr<deepfake::DeepfakeModel>>;
+  auto& m = (*models)[{res, precision, threads}];
   if (m == nullptr) {
     deepfake::TrainOptions o;
     o.model.resolution = res;
@@ -51,7 +53,7 @@ const deepfake::DeepfakeModel& Model(int res, int precision) {
     if (!trainer.ok()) std::abort();
     auto bytes = (*trainer)->ExportModel();
     if (!bytes.ok()) std::abort();
-    auto model = deepfake::DeepfakeModel::FromBytes(*bytes, /*num_threads=*/0);
+    auto model = deepfake::DeepfakeModel::FromBytes(*bytes, threads);
     if (!model.ok()) std::abort();
     m = *std::move(model);
     if (precision > 0) {
@@ -88,24 +90,28 @@ const regress::Regressor& Regressor(int dim) {
 }
 
 // Args: resolution, batch, embedding (0: the swap's, 1: swap and input), precision (0 float,
-// 1 int8 D_S, 2 int8 E and D_S). Frames/s = items_per_second.
+// 1 int8 D_S, 2 int8 E and D_S), streams (1: one chain on all cores; 2: two batches at once,
+// each on one torch thread, the solve stage's default on 2 cores). Frames/s =
+// items_per_second.
 void BM_Chain(benchmark::State& state) {
   const int res = static_cast<int>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
   const EmbeddingKind kind =
       state.range(2) == 0 ? EmbeddingKind::kSwap : EmbeddingKind::kSwapAndInput;
-  const deepfake::DeepfakeModel& model = Model(res, static_cast<int>(state.range(3)));
+  const int streams = static_cast<int>(state.range(4));
+  const deepfake::DeepfakeModel& model =
+      Model(res, static_cast<int>(state.range(3)), ChainModelThreads(streams));
   const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwap ? 1 : 2);
   const regress::Regressor& regressor = Regressor(dim);
-  const std::vector<cv::Mat> crops = RandomCrops(batch, res);
+  const std::vector<cv::Mat> crops = RandomCrops(batch * streams, res);
   for (auto _ : state) {
-    auto e = SegmentationEmbeddings(model, crops, batch, kind);
+    auto e = SegmentationEmbeddings(model, crops, batch, kind, streams);
     if (!e.ok()) state.SkipWithError("embedding failed");
     auto p = regressor.Predict(*e);
     if (!p.ok()) state.SkipWithError("predict failed");
     benchmark::DoNotOptimize(p->data());
   }
-  state.SetItemsProcessed(state.iterations() * batch);
+  state.SetItemsProcessed(state.iterations() * batch * streams);
   // The analytic convolution and linear FLOPs of E, D_S and E per frame (the MLPs add
   // < 0.5 %), and the rate they ran at: against the machine's matmul peak
   // (deepfake_bench --mode=peak) this bounds the frames/s any schedule of these layers gets.
@@ -116,8 +122,8 @@ void BM_Chain(benchmark::State& state) {
                                                 benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Chain)
-    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2}})
-    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2}})
+    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2}, {1, 2}})
+    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2}, {1, 2}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

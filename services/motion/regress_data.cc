@@ -1,9 +1,12 @@
 #include "services/motion/regress_data.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "common/face/aligned_crop.h"
 #include "common/face/head_face_template.h"
 #include "common/face/pose_fit.h"
@@ -15,12 +18,13 @@
 
 namespace avatar {
 
-absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::DeepfakeModel& model,
-                                                           const std::vector<cv::Mat>& crops,
-                                                           int batch_size, EmbeddingKind kind) {
+namespace {
+
+// One stream: the chain over all of `crops`, batch by batch, on the calling thread.
+absl::StatusOr<regress::Embeddings> EmbedOneStream(const deepfake::DeepfakeModel& model,
+                                                   const std::vector<cv::Mat>& crops,
+                                                   int batch_size, bool both) {
   const int d = model.options().latent_dim;
-  const bool both = kind == EmbeddingKind::kSwapAndInput;
-  if (crops.empty()) return regress::Embeddings(0, both ? 2 * d : d);
   ASSIGN_OR_RETURN(deepfake::Latents first, model.Encode(crops, batch_size));
   ASSIGN_OR_RETURN(std::vector<cv::Mat> seg, model.DecodeB(first, batch_size));
   ASSIGN_OR_RETURN(deepfake::Latents second, model.Encode(seg, batch_size));
@@ -30,6 +34,57 @@ absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::Deepf
   e.rightCols(d) = first;
   return e;
 }
+
+}  // namespace
+
+absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(const deepfake::DeepfakeModel& model,
+                                                           const std::vector<cv::Mat>& crops,
+                                                           int batch_size, EmbeddingKind kind,
+                                                           int streams) {
+  if (batch_size < 1 || streams < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "the chain needs batch_size and streams >= 1, got ", batch_size, " and ", streams));
+  }
+  const int d = model.options().latent_dim;
+  const bool both = kind == EmbeddingKind::kSwapAndInput;
+  const int n = static_cast<int>(crops.size());
+  if (n == 0) return regress::Embeddings(0, both ? 2 * d : d);
+  const int batches = (n + batch_size - 1) / batch_size;
+  streams = std::min(streams, batches);
+  if (streams == 1) return EmbedOneStream(model, crops, batch_size, both);
+  // Each stream takes the next batch until none is left; rows are disjoint per batch.
+  regress::Embeddings out(n, both ? 2 * d : d);
+  std::atomic<int> next{0};
+  absl::Mutex mu;
+  absl::Status failed;
+  auto work = [&] {
+    for (int b = next.fetch_add(1); b < batches; b = next.fetch_add(1)) {
+      const int begin = b * batch_size, end = std::min(n, begin + batch_size);
+      const std::vector<cv::Mat> batch(crops.begin() + begin, crops.begin() + end);
+      absl::StatusOr<regress::Embeddings> e = EmbedOneStream(model, batch, batch_size, both);
+      if (!e.ok()) {
+        absl::MutexLock lock(&mu);
+        if (failed.ok()) failed = e.status();
+        next.store(batches);
+        return;
+      }
+      out.middleRows(begin, end - begin) = *e;
+    }
+  };
+  std::vector<std::thread> others;
+  for (int k = 1; k < streams; ++k) others.emplace_back(work);
+  work();
+  for (std::thread& t : others) t.join();
+  if (!failed.ok()) return failed;
+  return out;
+}
+
+int ChainStreams(int streams) {
+  if (streams > 0) return streams;
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
+int ChainModelThreads(int streams) { return ChainStreams(streams) > 1 ? 1 : 0; }
 
 absl::StatusOr<EmbeddingKind> EmbeddingKindOf(int regressor_embedding_dim,
                                               const deepfake::DeepfakeModel& model) {

@@ -36,10 +36,19 @@ enum class EmbeddingKind {
 // e = E(D_S(E(I))) for each crop (any size; resized to the model's resolution): the real
 // frame is first translated into the segmentation domain, whose latent is what both
 // training sets share; kSwapAndInput appends E(I), which the chain computes anyway.
-// Batches of batch_size.
+// Batches of batch_size. streams > 1 runs that many batches at once, each on its own thread
+// (rows come back in the crops' order); give such a model num_threads = 1, so each stream is
+// one torch thread on one core. On the 2-vCPU VM two single-threaded streams beat one
+// two-threaded chain by 5-50 %, most when the VM is slow (docs/PERFORMANCE.md, session 18).
+// INVALID_ARGUMENT for batch_size or streams < 1.
 absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(
     const deepfake::DeepfakeModel& model, const std::vector<cv::Mat>& crops, int batch_size = 32,
-    EmbeddingKind kind = EmbeddingKind::kSwap);
+    EmbeddingKind kind = EmbeddingKind::kSwap, int streams = 1);
+
+// The chain's streams for `streams` (0: one per core) and the torch threads the deepfake
+// model should then be loaded with (1 with several streams; 0, all cores, with one).
+int ChainStreams(int streams);
+int ChainModelThreads(int streams);
 
 // The kind a trained regressor reads, from its input width against the deepfake's latent;
 // FAILED_PRECONDITION when it is neither (a regressor of another deepfake).

@@ -67,6 +67,36 @@ TEST(SegmentationEmbeddingsTest, SwapAndInputAppendsTheFirstPassLatent) {
   EXPECT_THAT(bad.message(), ::testing::HasSubstr("512-wide"));
 }
 
+// Several streams give each crop the embedding one stream gives it, in the crops' order,
+// also when the batches do not divide the crops and there are more streams than batches.
+TEST(SegmentationEmbeddingsTest, StreamsKeepEachCropsEmbeddingAndOrder) {
+  auto tiny = deepfake::testing::TrainTinyModel(1);
+  ASSERT_TRUE(tiny.ok()) << tiny.status();
+  std::unique_ptr<deepfake::DeepfakeModel> model = *std::move(tiny);
+  std::vector<cv::Mat> crops;
+  for (int i = 0; i < 7; ++i) {
+    crops.push_back(cv::Mat(64, 64, CV_8UC3, cv::Scalar(30 * i, 200 - 25 * i, 160)));
+  }
+  auto one = SegmentationEmbeddings(*model, crops, 2, EmbeddingKind::kSwapAndInput, 1);
+  ASSERT_TRUE(one.ok()) << one.status();
+  for (int streams : {2, 3, 8}) {
+    auto many = SegmentationEmbeddings(*model, crops, 2, EmbeddingKind::kSwapAndInput, streams);
+    ASSERT_TRUE(many.ok()) << many.status();
+    ASSERT_EQ(many->rows(), 7);
+    EXPECT_LT((*many - *one).cwiseAbs().maxCoeff(), 1e-5) << streams << " streams";
+  }
+  // The crops differ, so a row out of place would show.
+  EXPECT_GT((one->row(0) - one->row(6)).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_EQ(SegmentationEmbeddings(*model, crops, 2, EmbeddingKind::kSwap, 0).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(SegmentationEmbeddings(*model, crops, 0, EmbeddingKind::kSwap, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(ChainStreams(3), 3);
+  EXPECT_GE(ChainStreams(0), 1);
+  EXPECT_EQ(ChainModelThreads(1), 0);
+  EXPECT_EQ(ChainModelThreads(2), 1);
+}
+
 class CalibratedLandmarksTest : public fit::testing::TemplateRigTest {};
 class PredictionToFrameTest : public fit::testing::TemplateRigTest {};
 

@@ -28,17 +28,18 @@ namespace {
 // Embeds images in chunks so the job shows progress over [from, to].
 absl::StatusOr<regress::Embeddings> EmbedWithProgress(const deepfake::DeepfakeModel& model,
                                                       const std::vector<cv::Mat>& crops,
-                                                      EmbeddingKind kind, const StageContext& ctx,
-                                                      double from, double to,
-                                                      const std::string& what) {
-  constexpr int kChunk = 128;
+                                                      EmbeddingKind kind, int streams,
+                                                      const StageContext& ctx, double from,
+                                                      double to, const std::string& what) {
+  const int kChunk = 128 * streams;
   const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwapAndInput ? 2 : 1);
   regress::Embeddings all(static_cast<int>(crops.size()), dim);
   for (size_t i = 0; i < crops.size(); i += kChunk) {
     RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
     const size_t end = std::min(crops.size(), i + kChunk);
     std::vector<cv::Mat> chunk(crops.begin() + i, crops.begin() + end);
-    ASSIGN_OR_RETURN(regress::Embeddings e, SegmentationEmbeddings(model, chunk, 32, kind));
+    ASSIGN_OR_RETURN(regress::Embeddings e,
+                     SegmentationEmbeddings(model, chunk, 32, kind, streams));
     all.middleRows(static_cast<int>(i), e.rows()) = e;
     ctx.Report(from + (to - from) * end / crops.size(),
                absl::StrFormat("embedding %s: %d of %d", what, static_cast<int>(end),
@@ -140,7 +141,9 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(std::string model_key, ctx.Input("train.model"));
   ASSIGN_OR_RETURN(std::string segset_prefix, ctx.Input("synth-dataset.dataset"));
   ASSIGN_OR_RETURN(std::string frames_key, ctx.Input("analyze.frames"));
-  ASSIGN_OR_RETURN(auto model, deepfake::DeepfakeModel::Load(*ctx.store, model_key));
+  const int streams = ChainStreams(options.chain_streams);
+  ASSIGN_OR_RETURN(auto model, deepfake::DeepfakeModel::Load(*ctx.store, model_key,
+                                                             ChainModelThreads(streams)));
   const int res = model->options().resolution;
 
   // Synthetic: the (refined, when the refine stage ran) segmentation set, aligned like the
@@ -229,10 +232,11 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
     ASSIGN_OR_RETURN(int8_calibration, model->Int8Calibration());
   }
   ASSIGN_OR_RETURN(regress::Embeddings synth_e,
-                   EmbedWithProgress(*model, synth_crops, kind, ctx, 0.05, 0.20,
+                   EmbedWithProgress(*model, synth_crops, kind, streams, ctx, 0.05, 0.20,
                                      "synthetic samples"));
   ASSIGN_OR_RETURN(regress::Embeddings real_e,
-                   EmbedWithProgress(*model, real_crops, kind, ctx, 0.20, 0.30, "video frames"));
+                   EmbedWithProgress(*model, real_crops, kind, streams, ctx, 0.20, 0.30,
+                                     "video frames"));
 
   auto progress = [&](double f, const std::string& m) { ctx.Report(0.30 + 0.68 * f, m); };
   ASSIGN_OR_RETURN(auto regressor,
@@ -266,6 +270,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
        {"chain_precision", model->is_int8() ? "int8" : "float"},
        {"real_standardization", r.real_standardized_separately ? "real frames' own" : "synthetic"},
        {"real_frames_held_out", held_out},
+       {"chain_streams", streams},
        {"holdout_every", options.regress_holdout_every},
        {"steps", {ro.stage1_steps, ro.stage2_steps, ro.stage3_steps}},
        {"stage1", {{"pose", r.stage1_pose}, {"jaw", r.stage1_jaw}, {"expression", r.stage1_expression}}},
