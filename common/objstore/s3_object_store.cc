@@ -491,6 +491,10 @@ absl::Status S3Writer::Append(absl::string_view data) {
       RETURN_IF_ERROR(failed_);
     }
     const size_t take = std::min(data.size(), static_cast<size_t>(part) - buffer_.size());
+    if (buffer_.size() + take > buffer_.capacity()) {  // grow geometrically, never past a part
+      buffer_.reserve(std::min(static_cast<size_t>(part),
+                               std::max(2 * buffer_.capacity(), buffer_.size() + take)));
+    }
     buffer_.append(data.data(), take);
     data.remove_prefix(take);
   }

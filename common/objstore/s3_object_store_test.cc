@@ -318,17 +318,22 @@ void AppendInPieces(ObjectWriter& w, const std::string& data) {
   }
 }
 
+// A store of its own whose writers send parts of S3's smallest size.
+std::unique_ptr<ObjectStore> OpenWithSmallestParts() {
+  S3ObjectStoreOptions o = OptionsFor(NewName());
+  o.part_bytes = s3::kMinPartBytes;
+  return Open(o);
+}
+
 // An object past part_bytes streams out as a multipart upload while it is written: its full
 // parts are on the server before Commit, nothing is visible until then, and the assembled
 // object reads back across the part boundaries with the digest of all its bytes. One of
 // exactly part_bytes is a single PUT.
 TEST(S3ObjectStoreTest, LargeWritesStreamAsMultipartUploads) {
   ASSERT_NE(Shared(), nullptr);
-  S3ObjectStoreOptions o = OptionsFor(NewName());
-  o.part_bytes = s3::kMinPartBytes;
-  std::unique_ptr<ObjectStore> store = Open(o);
+  std::unique_ptr<ObjectStore> store = OpenWithSmallestParts();
   ASSERT_NE(store, nullptr);
-  const size_t part = o.part_bytes;
+  const size_t part = s3::kMinPartBytes;
   const std::string data = Pattern(2 * part + 777, 2);
   const int parts_before = StoredParts();
   auto writer = store->NewWriter("videos/v/source");
@@ -365,14 +370,12 @@ TEST(S3ObjectStoreTest, LargeWritesStreamAsMultipartUploads) {
 // the parts themselves are not seen to go here).
 TEST(S3ObjectStoreTest, ADroppedLargeWriterPublishesNothing) {
   ASSERT_NE(Shared(), nullptr);
-  S3ObjectStoreOptions o = OptionsFor(NewName());
-  o.part_bytes = s3::kMinPartBytes;
-  std::unique_ptr<ObjectStore> store = Open(o);
+  std::unique_ptr<ObjectStore> store = OpenWithSmallestParts();
   ASSERT_NE(store, nullptr);
   {
     auto writer = store->NewWriter("videos/v/source");
     ASSERT_TRUE(writer.ok());
-    AppendInPieces(**writer, Pattern(2 * o.part_bytes + 1, 4));
+    AppendInPieces(**writer, Pattern(2 * s3::kMinPartBytes + 1, 4));
   }
   EXPECT_EQ(store->Stat("videos/v/source").status().code(), absl::StatusCode::kNotFound);
   OrphanSweepOptions sweep;

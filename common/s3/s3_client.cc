@@ -417,7 +417,7 @@ absl::Status Perform(const S3ClientOptions& o, CURL* h, const S3Client::Call& ca
 }  // namespace
 
 absl::Status S3Client::Run(const Call& call, std::string* response_body,
-                           absl::string_view what) {
+                           absl::string_view what, int* attempts) {
   absl::Status s;
   int attempt = 1;
   for (;; ++attempt) {
@@ -434,6 +434,7 @@ absl::Status S3Client::Run(const Call& call, std::string* response_body,
     thread_local absl::BitGen jitter;
     absl::SleepFor(absl::Seconds(backoff * absl::Uniform(jitter, 0.5, 1.0)));
   }
+  if (attempts != nullptr) *attempts = attempt;
   if (!s.ok() && attempt > 1) {
     return absl::Status(s.code(), absl::StrCat(s.message(), " (", attempt, " attempts)"));
   }
@@ -500,9 +501,10 @@ absl::Status S3Client::CompleteMultipartUpload(absl::string_view key,
   Call call{"POST", absl::StrCat("/", options_.bucket, "/", key), Sha256Hex(xml), &body};
   call.query = {{"uploadId", std::string(upload_id)}};
   std::string response;
-  absl::Status sent = Run(call, &response, what);
-  if (absl::IsNotFound(sent) && absl::StrContains(sent.message(), "NoSuchUpload") &&
-      absl::StrContains(sent.message(), "attempts)")) {
+  int attempts = 0;
+  absl::Status sent = Run(call, &response, what, &attempts);
+  if (attempts > 1 && absl::IsNotFound(sent) &&
+      absl::StrContains(sent.message(), "NoSuchUpload")) {
     // An earlier attempt may have assembled it and lost the reply: then the object is there.
     if (Get(key, 0, 1).ok()) return absl::OkStatus();
   }

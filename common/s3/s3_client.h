@@ -108,7 +108,8 @@ class S3Client {
   explicit S3Client(S3ClientOptions options);
   // Signs and sends one request on a pooled handle, again while it is UNAVAILABLE (up to
   // max_attempts); fills *response_body.
-  absl::Status Run(const Call& call, std::string* response_body, absl::string_view what);
+  absl::Status Run(const Call& call, std::string* response_body, absl::string_view what,
+                   int* attempts = nullptr);
   S3ClientOptions options_;
   std::unique_ptr<Handles> handles_;  // pooled curl handles (connection reuse)
 };
