@@ -469,7 +469,8 @@ absl::StatusOr<std::string> S3Client::UploadPart(absl::string_view key,
                                                  absl::string_view sha256_hex) {
   const std::string what = absl::StrCat("uploading part ", part_number, " of ", key);
   if (part_number < 1 || part_number > kMaxMultipartParts) {
-    return absl::InvalidArgumentError(absl::StrCat(what, ": part numbers are 1..", kMaxMultipartParts));
+    return absl::InvalidArgumentError(
+        absl::StrCat(what, ": part numbers are 1..", kMaxMultipartParts));
   }
   Body body;
   body.data = data;
