@@ -157,6 +157,27 @@ void BM_S3Put64MiB(benchmark::State& state) {
 }
 BENCHMARK(BM_S3Put64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// A 64 MiB object read in 4 MiB reads and written to another key as it is read: what an
+// upload's finish does when it composes the parts into the video.
+void BM_S3Copy64MiB(benchmark::State& state) {
+  ObjectStore& store = S3Store();
+  const std::string chunk(kAppendBytes, 'x');
+  PutObject(store, "bench/source", chunk, state);
+  std::string buf;
+  for (auto _ : state) {
+    auto reader = store.NewReader("bench/source");
+    auto writer = store.NewWriter("bench/copy");
+    if (!reader.ok() || !writer.ok()) return state.SkipWithError("open failed");
+    do {
+      if (!(*reader)->Read(4 << 20, &buf).ok()) return state.SkipWithError("Read failed");
+      if (!(*writer)->Append(buf).ok()) return state.SkipWithError("Append failed");
+    } while (!buf.empty());
+    if (!(*writer)->Commit().ok()) state.SkipWithError("Commit failed");
+  }
+  state.SetBytesProcessed(state.iterations() * kObjectBytes);
+}
+BENCHMARK(BM_S3Copy64MiB)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 // One 32 KiB object (an extracted JPEG frame's size) per iteration, new keys: arg 0 the
 // filesystem store (fsync), 1 the S3 store.
 void BM_Put32KiB(benchmark::State& state) {
