@@ -113,8 +113,9 @@ struct MotionStageOptions {
   deepfake::Int8Options int8;
   // The regressor's chain runs this many batches at once, each stream one torch thread
   // (SegmentationEmbeddings); 0: one per core. On the 2-vCPU VM two streams ran the 128²
-  // int8 chain at 40-45 frames/s where one two-threaded chain ran at 27-43
-  // (regress_chain_bench, docs/PERFORMANCE.md, session 18). 1: one chain on all cores.
+  // int8 chain at a median 28.9 frames/s over ten runs where one two-threaded chain ran at
+  // 26.8, and 64² at 121 against 99 over five (regress_chain_bench, docs/PERFORMANCE.md,
+  // session 18). 1: one chain on all cores.
   int chain_streams = 0;
   // Pseudo-labels for stage 3 (regressor.real_label_weight > 0): the landmark solver's pose
   // and weights on the training frames whose fit RMS is at most this (fraction of the IOD).

@@ -38,8 +38,9 @@ enum class EmbeddingKind {
 // training sets share; kSwapAndInput appends E(I), which the chain computes anyway.
 // Batches of batch_size. streams > 1 runs that many batches at once, each on its own thread
 // (rows come back in the crops' order); give such a model num_threads = 1, so each stream is
-// one torch thread on one core. On the 2-vCPU VM two single-threaded streams beat one
-// two-threaded chain by 5-50 %, most when the VM is slow (docs/PERFORMANCE.md, session 18).
+// one torch thread on one core. On the 2-vCPU VM two single-threaded streams ran a median
+// 10 % faster than one two-threaded chain at 128² and 21 % at 64² (docs/PERFORMANCE.md,
+// session 18).
 // INVALID_ARGUMENT for batch_size or streams < 1.
 absl::StatusOr<regress::Embeddings> SegmentationEmbeddings(
     const deepfake::DeepfakeModel& model, const std::vector<cv::Mat>& crops, int batch_size = 32,
