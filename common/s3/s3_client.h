@@ -40,7 +40,9 @@ struct S3ClientOptions {
   // HTTP 500/502/503/504/429: S3's "try again") is sent again after an exponential backoff
   // (retry_base_s x 2^k, at most retry_max_s, randomised to 50-100 %). Every request this
   // client sends is safe to repeat: blob keys are never reused, parts are replaced by number,
-  // and a completion whose reply was lost is recognised (CompleteMultipartUpload). 1: none.
+  // a completion whose reply was lost is recognised (CompleteMultipartUpload), and a repeated
+  // CreateMultipartUpload at worst leaves an empty upload for the bucket's lifecycle rule to
+  // abort. 1: none.
   int max_attempts = 4;
   double retry_base_s = 0.2;
   double retry_max_s = 5;
