@@ -37,10 +37,11 @@ class DeepfakeModel {
 
   const ModelOptions& options() const;
 
-  // An int8 copy of this model (quantized.h): the same interface, with E's, D_A's and D_B's
-  // convolutions in int8 through libtorch's oneDNN engine, their activation ranges
-  // calibrated on `calibration` (images like those it will be given, any size; e.g. the
-  // frames of the clip). The two models share the float weights; this one is unchanged.
+  // An int8 copy of this model (quantized.h): the same interface, with D_A's and D_B's
+  // (and, with Int8Options::quantize_encoder, E's) convolutions in int8 through libtorch's
+  // oneDNN engine, their activation ranges calibrated on `calibration` (images like those
+  // it will be given, any size; e.g. the frames of the clip), except the wide 3x3 ones,
+  // which run in float through a Winograd kernel (Int8Options::winograd_min_channels). The two models share the float weights; this one is unchanged.
   // FAILED_PRECONDITION where libtorch has no oneDNN quantised engine.
   absl::StatusOr<std::unique_ptr<DeepfakeModel>> Int8(const std::vector<cv::Mat>& calibration,
                                                       const Int8Options& options = {}) const;

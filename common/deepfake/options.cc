@@ -75,6 +75,10 @@ absl::Status Int8Options::Validate() const {
   if (!(range_percentile > 50 && range_percentile <= 100)) {
     return Invalid(absl::StrCat("range_percentile must be in (50, 100], got ", range_percentile));
   }
+  if (winograd_min_channels < 0) {
+    return Invalid(absl::StrCat("winograd_min_channels must be >= 0, got ",
+                                winograd_min_channels));
+  }
   if (max_calibration_images < 1) {
     return Invalid(absl::StrCat("max_calibration_images must be >= 1, got ",
                                 max_calibration_images));

@@ -52,6 +52,13 @@ struct Int8Options {
   // against 0.042 / 0.069 with the decoders alone (docs/PERFORMANCE.md, session 16), for
   // 0.78 of the chain's 5.55 GFLOP per 128² frame.
   bool quantize_encoder = false;
+  // The 3x3 stride-1 convolutions with at least this many input channels run in float
+  // through a Winograd F(4x4, 3x3) kernel (winograd.h) instead of in int8, with the ops
+  // between two of them; 0 runs every convolution in int8. On this project's AVX2 VM the
+  // 256-channel layers of the 128² decoder ran up to 2.1x faster so, the 32-64-channel ones
+  // slower than in int8, and the regressor's chain a median 1.13x faster at 128
+  // (docs/PERFORMANCE.md, session 19). Those layers are exact to float rounding.
+  int winograd_min_channels = 128;
   // Each activation's range: its [100 - p, p] percentiles per calibration batch, widened
   // over the batches (100: min and max). Values beyond it clamp. Clipping lost accuracy on
   // the tracked clips (jawOpen 0.089 at 100, 0.105 at 99.99, 0.179 at 99.9): the

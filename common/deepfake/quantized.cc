@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "common/deepfake/winograd.h"
 #include "nlohmann/json.hpp"
 
 namespace avatar::deepfake {
@@ -14,6 +15,9 @@ struct QuantizedNetworks::Net {
   std::vector<QuantPoint> points;                 // in the order the forward reaches them
   std::vector<const torch::nn::Conv2dImpl*> convs;  // in the order the forward calls them
   std::vector<c10::IValue> packed;                // oneDNN-packed int8 weights of convs
+  // Per conv, its float Winograd form where it runs so (Int8Options::winograd_min_channels),
+  // else null.
+  std::vector<std::unique_ptr<WinogradConv3x3>> winograd;
 };
 
 namespace {
@@ -69,6 +73,9 @@ class ObserveOps {
     Next().Observe(y, percentile_);
     return y;
   }
+  torch::Tensor ConvLrelu(torch::nn::Conv2d conv, const torch::Tensor& x, double slope) {
+    return Lrelu(Conv(conv, x), slope);
+  }
   torch::Tensor Shuffle(const torch::Tensor& x) { return torch::pixel_shuffle(x, 2); }
   torch::Tensor Float(const torch::Tensor& x) { return x; }
   // The decoder's 1x1 output convolution; its int8 version writes the 8-bit image directly.
@@ -94,31 +101,49 @@ class ObserveOps {
 };
 
 // The int8 forward: uint8 activations in NHWC, requantised at the calibrated point after
-// every op that changes the range (the pixel shuffle keeps its input's parameters).
+// every op that changes the range (the pixel shuffle keeps its input's parameters). The
+// convolutions with a Winograd form run in float, and so do the ops between two of them; a
+// float tensor carries the index of the point that describes it and is quantised there
+// when an int8 op takes it (with no Winograd layer, at once: the same as quantising each
+// point eagerly).
 class Int8Ops {
  public:
   explicit Int8Ops(const QuantizedNetworks::Net& net) : net_(net) {}
 
   torch::Tensor ImageInput(const torch::Tensor& x) { return Input(x); }
   torch::Tensor Input(const torch::Tensor& x) {
-    const QuantPoint& p = net_.points[point_++];
-    return torch::quantize_per_tensor(x, p.scale, p.zero_point, torch::kQUInt8)
-        .contiguous(torch::MemoryFormat::ChannelsLast);
+    return Tagged(x.contiguous(torch::MemoryFormat::ChannelsLast), point_++);
   }
   torch::Tensor Conv(const torch::nn::Conv2d& /*float layer*/, const torch::Tensor& x) {
-    const QuantPoint& p = net_.points[point_++];
+    const size_t k = conv_++, point = point_++;
+    if (net_.winograd[k] != nullptr) {
+      return Tagged(net_.winograd[k]->Forward(AsFloat(x)), point);
+    }
+    const QuantPoint& p = net_.points[point];
     return CallOp("quantized::conv2d", "new",
-                  {x, net_.packed[conv_++], p.scale, p.zero_point})
+                  {Quantised(x), net_.packed[k], p.scale, p.zero_point})
         .toTensor();
   }
+  // A convolution and the LeakyReLU after it: one pass for a Winograd layer.
+  torch::Tensor ConvLrelu(const torch::nn::Conv2d& conv, const torch::Tensor& x, double slope) {
+    if (net_.winograd[conv_] == nullptr) return Lrelu(Conv(conv, x), slope);
+    const WinogradConv3x3& w = *net_.winograd[conv_++];
+    point_++;  // the convolution's output, which no tensor holds here
+    return Tagged(w.Forward(AsFloat(x), slope), point_++);
+  }
   torch::Tensor Add(const torch::Tensor& a, const torch::Tensor& b) {
-    const QuantPoint& p = net_.points[point_++];
-    return CallOp("quantized::add", "", {a, b, p.scale, p.zero_point}).toTensor();
+    const size_t point = point_++;
+    if (!a.is_quantized() && !b.is_quantized()) return Tagged(a + b, point);
+    const QuantPoint& p = net_.points[point];
+    return CallOp("quantized::add", "", {Quantised(a), Quantised(b), p.scale, p.zero_point})
+        .toTensor();
   }
   // LeakyReLU requantised to its own output's range: keeping the input's parameters would
   // spend about half the levels on the negative side it shrinks by the slope.
   torch::Tensor Lrelu(const torch::Tensor& x, double slope) {
-    const QuantPoint& p = net_.points[point_++];
+    const size_t point = point_++;
+    if (!x.is_quantized()) return Tagged(torch::leaky_relu(x, slope), point);
+    const QuantPoint& p = net_.points[point];
     return CallOp("quantized::leaky_relu", "",
                   {x, c10::Scalar(slope), false, p.scale, p.zero_point})
         .toTensor();
@@ -126,17 +151,19 @@ class Int8Ops {
   // pixel_shuffle(x, 2) for an NHWC tensor in one copy (pixel_shuffle itself goes through
   // NCHW and a second copy back to NHWC: 4x slower on the decoder's 128² stage). Channel
   // c * 4 + dy * 2 + dx of pixel (h, w) goes to channel c of pixel (2h + dy, 2w + dx).
-  // x is NHWC, as the quantised ops return it (otherwise the first view throws).
+  // x is NHWC, as the quantised ops and the Winograd layers return it (otherwise the first
+  // view throws).
   torch::Tensor Shuffle(const torch::Tensor& x) {
     const int64_t n = x.size(0), c = x.size(1) / 4, h = x.size(2), w = x.size(3);
-    return x.permute({0, 2, 3, 1})               // [n, h, w, 4c], a view of the NHWC data
-        .view({n, h, w, c, 2, 2})
-        .permute({0, 1, 4, 2, 5, 3})             // [n, h, dy, w, dx, c]
-        .contiguous()
-        .view({n, 2 * h, 2 * w, c})
-        .permute({0, 3, 1, 2});                  // logical NCHW over NHWC memory
+    torch::Tensor y = x.permute({0, 2, 3, 1})   // [n, h, w, 4c], a view of the NHWC data
+                          .view({n, h, w, c, 2, 2})
+                          .permute({0, 1, 4, 2, 5, 3})  // [n, h, dy, w, dx, c]
+                          .contiguous()
+                          .view({n, 2 * h, 2 * w, c})
+                          .permute({0, 3, 1, 2});  // logical NCHW over NHWC memory
+    return x.is_quantized() ? y : Tagged(y, PointOf(x));
   }
-  torch::Tensor Float(const torch::Tensor& x) { return x.dequantize().contiguous(); }
+  torch::Tensor Float(const torch::Tensor& x) { return AsFloat(x).contiguous(); }
   // The output convolution's bias carries kDecoderOffset and its output is quantised at the
   // image point (1/255, 0), so the int8 result is the 8-bit image, clamped to [0, 1].
   torch::Tensor Output(const torch::nn::Conv2d& conv, const torch::Tensor& x) {
@@ -144,9 +171,45 @@ class Int8Ops {
   }
 
  private:
+  static torch::Tensor AsFloat(const torch::Tensor& x) {
+    return x.is_quantized() ? x.dequantize() : x;
+  }
+  // Tags are kept by address without holding the tensors (which would keep every float
+  // activation of the forward alive); the newest tag of an address is the live tensor's.
+  torch::Tensor Tagged(torch::Tensor x, size_t point) {
+    tags_.emplace_back(x.unsafeGetTensorImpl(), point);
+    return x;
+  }
+  size_t PointOf(const torch::Tensor& x) const {
+    for (auto it = tags_.rbegin(); it != tags_.rend(); ++it) {
+      if (it->first == x.unsafeGetTensorImpl()) return it->second;
+    }
+    TORCH_CHECK(false, "int8 forward: a float tensor that no op produced");
+  }
+  // x at its point, once per tensor (a residual block's input feeds its first convolution
+  // and its sum). Quantised as the NHWC array it is in memory: on a channels-last view
+  // libtorch 1.13 falls back to a scalar loop.
+  torch::Tensor Quantised(const torch::Tensor& x) {
+    if (x.is_quantized()) return x;
+    for (const auto& [f, q] : quantised_) {
+      if (f.is_same(x)) return q;
+    }
+    const QuantPoint& p = net_.points[PointOf(x)];
+    const torch::Tensor nhwc =
+        x.contiguous(torch::MemoryFormat::ChannelsLast).permute({0, 2, 3, 1}).contiguous();
+    torch::Tensor q =
+        torch::quantize_per_tensor(nhwc, p.scale, p.zero_point, torch::kQUInt8)
+            .permute({0, 3, 1, 2});
+    quantised_.emplace_back(x, q);
+    return q;
+  }
+
   const QuantizedNetworks::Net& net_;
   size_t point_ = 0;
   size_t conv_ = 0;
+  std::vector<std::pair<const c10::TensorImpl*, size_t>> tags_;  // float tensors' points
+  // Float tensors (held, so that no other takes their address) and their int8 copies.
+  std::vector<std::pair<torch::Tensor, torch::Tensor>> quantised_;
 };
 
 // The float forward for inference, with the first encoder convolution on NHWC input:
@@ -162,6 +225,9 @@ class FloatOps {
   torch::Tensor Lrelu(const torch::Tensor& x, double slope) {
     return torch::leaky_relu(x, slope);
   }
+  torch::Tensor ConvLrelu(torch::nn::Conv2d conv, const torch::Tensor& x, double slope) {
+    return Lrelu(Conv(conv, x), slope);
+  }
   torch::Tensor Float(const torch::Tensor& x) { return x; }
 };
 
@@ -171,7 +237,7 @@ template <typename Ops>
 torch::Tensor EncoderForward(const EncoderImpl& e, Ops& ops, torch::Tensor x) {
   x = ops.ImageInput(x);
   for (const torch::nn::Conv2d& conv : e.convs()) {
-    x = ops.Lrelu(ops.Conv(conv, x), kEncoderSlope);
+    x = ops.ConvLrelu(conv, x, kEncoderSlope);
   }
   return e.fc()->forward(ops.Float(x).flatten(1));
 }
@@ -180,10 +246,10 @@ template <typename Ops>
 torch::Tensor DecoderForward(const DecoderImpl& d, Ops& ops, const torch::Tensor& z) {
   torch::Tensor x = ops.Input(d.fc()->forward(z).view({-1, d.c0(), d.side0(), d.side0()}));
   for (size_t j = 0; j < d.ups().size(); ++j) {
-    x = ops.Shuffle(ops.Lrelu(ops.Conv(d.ups()[j], x), kUpscaleSlope));
+    x = ops.Shuffle(ops.ConvLrelu(d.ups()[j], x, kUpscaleSlope));
     if (!d.res().empty()) {
       const ResBlockImpl& r = *d.res()[j];
-      torch::Tensor y = ops.Conv(r.c2(), ops.Lrelu(ops.Conv(r.c1(), x), kResBlockSlope));
+      torch::Tensor y = ops.Conv(r.c2(), ops.ConvLrelu(r.c1(), x, kResBlockSlope));
       x = ops.Lrelu(ops.Add(x, y), kResBlockSlope);
     }
   }
@@ -297,7 +363,13 @@ absl::Status QuantizedNetworks::Pack() {
       if (!p.fixed) p.Finalize(levels);
     }
     net->packed.clear();
+    net->winograd.clear();
     for (size_t k = 0; k < net->convs.size(); ++k) {
+      const torch::nn::Conv2dImpl& conv = *net->convs[k];
+      const bool winograd = options_.winograd_min_channels > 0 &&
+                            WinogradConv3x3::Applies(conv) &&
+                            conv.options.in_channels() >= options_.winograd_min_channels;
+      net->winograd.push_back(winograd ? std::make_unique<WinogradConv3x3>(conv) : nullptr);
       const bool encoder = net == encoder_.get();
       // Under the exact 8-bit image input, 7-bit weights keep the pair sums in 16 bits.
       const int qmax = options_.reduce_range && encoder && k == 0 ? 63 : 127;
@@ -355,6 +427,7 @@ std::string QuantizedNetworks::Calibration() const {
                         {"version", kCalibrationVersion},
                         {"reduce_range", options_.reduce_range},
                         {"quantize_encoder", options_.quantize_encoder},
+                        {"winograd_min_channels", options_.winograd_min_channels},
                         {"range_percentile", options_.range_percentile},
                         {"calibration_images", calibration_images_},
                         {"nets", nets}}
@@ -386,6 +459,8 @@ absl::StatusOr<std::unique_ptr<QuantizedNetworks>> QuantizedNetworks::ParseCalib
   Int8Options options;
   options.reduce_range = j.value("reduce_range", true);
   options.quantize_encoder = j.value("quantize_encoder", false);
+  // Documents from before the Winograd layers ran every convolution in int8.
+  options.winograd_min_channels = j.value("winograd_min_channels", 0);
   options.range_percentile = j.value("range_percentile", 100.0);
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (absl::Status s = UseOneDnn(); !s.ok()) return s;

@@ -3,8 +3,12 @@
 // quantised tensors through libtorch's oneDNN engine, with per-output-channel int8 weights
 // and per-tensor uint8 activations whose ranges come from a calibration pass over real
 // inputs. The dense layers stay in float (< 1 % of the work); the decoders' 1x1 output
-// convolution writes the 8-bit image. On this project's AVX2 VM the regressor's chain ran
-// 1.5-2.1x faster than in float (docs/PERFORMANCE.md, session 16).
+// convolution writes the 8-bit image. The decoders' wide 3x3 convolutions (at least
+// Int8Options::winograd_min_channels input channels) run in float through a Winograd kernel
+// instead (winograd.h), which is faster there than oneDNN's int8 on AVX2. On this
+// project's AVX2 VM the regressor's chain ran 1.5-2.1x faster than in float with every
+// decoder convolution in int8 (docs/PERFORMANCE.md, session 16), and the hybrid another
+// 1.13x (session 19).
 //
 // Internal to avatar_deepfake (includes <torch/torch.h>); DeepfakeModel::Int8 is the public
 // entry point.

@@ -86,53 +86,98 @@ double WorstCosine(const Latents& f, const Latents& q) {
 // outputs, as the regressor's chain does. The briefly trained model's outputs vary little
 // between inputs, so the bounds are on the signal, not on its spread; a wrong layer in the
 // int8 walk (a missing residual add, a slope, the shuffle's channel order) fails them.
-TEST(QuantizedTest, Int8FollowsTheFloatModel) {
+// One configuration's errors against the float model, over both domains.
+struct ChainError {
+  double worst_psnr = 1e9;         // decoded images, dB
+  double worst_second_latent = 0;  // relative error of E on the decoded images
+};
+
+ChainError CheckAgainstFloat(const Int8Options& o) {
   const DeepfakeModel& f = Trained();
+  const bool encoder = o.quantize_encoder;
+  auto q = f.Int8(BothDomains(16, 3), o);
+  EXPECT_TRUE(q.ok()) << q.status();
+  if (!q.ok()) return {};
+  EXPECT_TRUE((*q)->is_int8());
+  EXPECT_FALSE(f.is_int8());
+  ChainError worst;
+  for (const ToyStyle style : {ToyStyle::kA, ToyStyle::kB}) {
+    SCOPED_TRACE(style == ToyStyle::kA ? "domain A" : "domain B");
+    const std::vector<cv::Mat> frames = DrawToyFaces(RandomToyPoses(16, 4), 64, style);
+    auto zf = f.Encode(frames, 8);
+    auto zq = (*q)->Encode(frames, 8);
+    EXPECT_TRUE(zf.ok() && zq.ok());
+    if (!zf.ok() || !zq.ok()) return {};
+    const bool a = style == ToyStyle::kA;
+    auto rf = a ? f.DecodeA(*zf, 8) : f.DecodeB(*zf, 8);
+    auto rq = a ? (*q)->DecodeA(*zq, 8) : (*q)->DecodeB(*zq, 8);
+    EXPECT_TRUE(rf.ok() && rq.ok());
+    if (!rf.ok() || !rq.ok()) return {};
+    auto cf = f.Encode(*rf, 8);
+    auto cq = (*q)->Encode(*rq, 8);
+    EXPECT_TRUE(cf.ok() && cq.ok());
+    if (!cf.ok() || !cq.ok()) return {};
+    const double psnr = Psnr(*rf, *rq);
+    std::printf("%s, Winograd from %d channels, %s: int8 vs float: latent %.4f (worst cosine "
+                "%.5f), decoded %.1f dB (the float outputs' spread: %.1f dB), second latent "
+                "%.4f (%.5f)\n",
+                encoder ? "int8 E" : "float E", o.winograd_min_channels, a ? "A" : "B",
+                LatentError(*zf, *zq), WorstCosine(*zf, *zq), psnr, SpreadPsnr(*rf),
+                LatentError(*cf, *cq), WorstCosine(*cf, *cq));
+    if (encoder) {
+      EXPECT_LT(LatentError(*zf, *zq), 0.1);
+      EXPECT_GT(WorstCosine(*zf, *zq), 0.99);
+    } else {
+      EXPECT_LT(LatentError(*zf, *zq), 1e-5);  // the float encoder
+    }
+    EXPECT_GT(psnr, 40.0);
+    EXPECT_LT(LatentError(*cf, *cq), encoder ? 0.1 : 0.03);
+    EXPECT_GT(WorstCosine(*cf, *cq), encoder ? 0.99 : 0.999);
+    worst.worst_psnr = std::min(worst.worst_psnr, psnr);
+    worst.worst_second_latent = std::max(worst.worst_second_latent, LatentError(*cf, *cq));
+  }
+  return worst;
+}
+
+// E, each decoder on its own domain (the layers a swap runs), then E again on those
+// outputs, as the regressor's chain does. The briefly trained model's outputs vary little
+// between inputs, so the bounds are on the signal, not on its spread; a wrong layer in the
+// int8 walk (a missing residual add, a slope, the shuffle's channel order) fails them.
+TEST(QuantizedTest, Int8FollowsTheFloatModel) {
   for (const bool encoder : {false, true}) {
     SCOPED_TRACE(encoder ? "int8 encoder and decoders" : "int8 decoders");
     Int8Options o;
     o.quantize_encoder = encoder;
-    auto q = f.Int8(BothDomains(16, 3), o);
-    ASSERT_TRUE(q.ok()) << q.status();
-    EXPECT_TRUE((*q)->is_int8());
-    EXPECT_FALSE(f.is_int8());
-    for (const ToyStyle style : {ToyStyle::kA, ToyStyle::kB}) {
-      SCOPED_TRACE(style == ToyStyle::kA ? "domain A" : "domain B");
-      const std::vector<cv::Mat> frames = DrawToyFaces(RandomToyPoses(16, 4), 64, style);
-      auto zf = f.Encode(frames, 8);
-      auto zq = (*q)->Encode(frames, 8);
-      ASSERT_TRUE(zf.ok() && zq.ok());
-      const bool a = style == ToyStyle::kA;
-      auto rf = a ? f.DecodeA(*zf, 8) : f.DecodeB(*zf, 8);
-      auto rq = a ? (*q)->DecodeA(*zq, 8) : (*q)->DecodeB(*zq, 8);
-      ASSERT_TRUE(rf.ok() && rq.ok());
-      auto cf = f.Encode(*rf, 8);
-      auto cq = (*q)->Encode(*rq, 8);
-      ASSERT_TRUE(cf.ok() && cq.ok());
-      const double psnr = Psnr(*rf, *rq);
-      std::printf("%s, %s: int8 vs float: latent %.4f (worst cosine %.5f), decoded %.1f dB "
-                  "(the float outputs' spread: %.1f dB), second latent %.4f (%.5f)\n",
-                  encoder ? "int8 E" : "float E", a ? "A" : "B", LatentError(*zf, *zq),
-                  WorstCosine(*zf, *zq), psnr, SpreadPsnr(*rf), LatentError(*cf, *cq),
-                  WorstCosine(*cf, *cq));
-      if (encoder) {
-        EXPECT_LT(LatentError(*zf, *zq), 0.1);
-        EXPECT_GT(WorstCosine(*zf, *zq), 0.99);
-      } else {
-        EXPECT_LT(LatentError(*zf, *zq), 1e-5);  // the float encoder
-      }
-      EXPECT_GT(psnr, 40.0);
-      EXPECT_LT(LatentError(*cf, *cq), encoder ? 0.1 : 0.03);
-      EXPECT_GT(WorstCosine(*cf, *cq), encoder ? 0.99 : 0.999);
-    }
+    CheckAgainstFloat(o);
   }
+}
+
+// The 64² decoders' 3x3 convolutions have 32-256 input channels: with no Winograd layer all
+// run in int8, at the default (128) the first four of their eight in float, at 1 every one
+// (only the 1x1 output convolution stays int8). Every configuration follows the float model
+// (CheckAgainstFloat's bounds); with all of them in float the decoded images and the second
+// latents are closer to it than with none. (The default is not ordered between the two: on
+// this model its decoder A scored 45.6 dB against the all-int8 46.1, the error of the
+// 32-64-channel int8 layers it keeps being most of the total.)
+TEST(QuantizedTest, WinogradLayersFollowTheFloatModel) {
+  ChainError e[3];
+  const int min_channels[3] = {0, 128, 1};
+  for (int i = 0; i < 3; ++i) {
+    SCOPED_TRACE(min_channels[i]);
+    Int8Options o;
+    o.winograd_min_channels = min_channels[i];
+    e[i] = CheckAgainstFloat(o);
+  }
+  EXPECT_GT(e[2].worst_psnr, e[0].worst_psnr + 3);
+  EXPECT_LT(e[2].worst_second_latent, e[0].worst_second_latent);
 }
 
 TEST(QuantizedTest, CalibrationRoundTripsAndRebuildsTheSameModel) {
   const DeepfakeModel& f = Trained();
-  for (const bool encoder : {false, true}) {
+  for (const auto& [encoder, winograd] : {std::pair{false, 128}, {true, 128}, {false, 0}}) {
     Int8Options o;
     o.quantize_encoder = encoder;
+    o.winograd_min_channels = winograd;
     auto q = f.Int8(BothDomains(8, 8), o);
     ASSERT_TRUE(q.ok()) << q.status();
     auto text = (*q)->Int8Calibration();
@@ -150,6 +195,38 @@ TEST(QuantizedTest, CalibrationRoundTripsAndRebuildsTheSameModel) {
     ASSERT_TRUE(za.ok() && zb.ok());
     EXPECT_EQ((*za - *zb).norm(), 0);
   }
+}
+
+// A calibration written before the Winograd layers (no winograd_min_channels) rebuilds the
+// all-int8 model it came from.
+TEST(QuantizedTest, OlderCalibrationRunsEveryConvolutionInInt8) {
+  const DeepfakeModel& f = Trained();
+  Int8Options o;
+  o.winograd_min_channels = 0;
+  auto q = f.Int8(BothDomains(8, 11), o);
+  ASSERT_TRUE(q.ok()) << q.status();
+  const std::string text = *(*q)->Int8Calibration();
+  const std::string key = ",\"winograd_min_channels\":0";
+  const size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos) << text.substr(0, 200);
+  std::string older = text, hybrid = text;
+  older.erase(at, key.size());
+  hybrid.replace(at, key.size(), ",\"winograd_min_channels\":128");
+  auto old_model = f.Int8FromCalibration(older);
+  ASSERT_TRUE(old_model.ok()) << old_model.status();
+  auto hybrid_model = f.Int8FromCalibration(hybrid);
+  ASSERT_TRUE(hybrid_model.ok()) << hybrid_model.status();
+  const std::vector<cv::Mat> frames = BothDomains(4, 12);
+  auto a = (*q)->SwapToB(frames, 4);
+  auto b = (*old_model)->SwapToB(frames, 4);
+  auto c = (*hybrid_model)->SwapToB(frames, 4);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  double hybrid_difference = 0;
+  for (size_t i = 0; i < a->size(); ++i) {
+    EXPECT_EQ(cv::norm((*a)[i], (*b)[i], cv::NORM_INF), 0);
+    hybrid_difference += cv::norm((*a)[i], (*c)[i], cv::NORM_L1);
+  }
+  EXPECT_GT(hybrid_difference, 0);  // the key is read: 128 is another model
 }
 
 TEST(QuantizedTest, BadCalibrationText) {
@@ -200,6 +277,9 @@ TEST(QuantizedTest, BadInput) {
   o.max_calibration_images = 0;
   const std::vector<cv::Mat> one = DrawToyFaces(RandomToyPoses(1, 7), 64, ToyStyle::kA);
   EXPECT_EQ(f.Int8(one, o).status().code(), absl::StatusCode::kInvalidArgument);
+  Int8Options negative;
+  negative.winograd_min_channels = -1;
+  EXPECT_EQ(f.Int8(one, negative).status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(f.Int8({cv::Mat()}).status().code(), absl::StatusCode::kInvalidArgument);
   auto q = f.Int8(one);
   ASSERT_TRUE(q.ok()) << q.status();

@@ -59,6 +59,7 @@ const deepfake::DeepfakeModel& Model(int res, int precision, int threads) {
     if (precision > 0) {
       deepfake::Int8Options o;
       o.quantize_encoder = precision == 2;
+      if (precision == 3) o.winograd_min_channels = 0;  // every convolution in int8
       auto q = m->Int8(RandomCrops(32, res), o);
       if (!q.ok()) std::abort();
       m = *std::move(q);
@@ -90,9 +91,10 @@ const regress::Regressor& Regressor(int dim) {
 }
 
 // Args: resolution, batch, embedding (0: the swap's, 1: swap and input), precision (0 float,
-// 1 int8 D_S, 2 int8 E and D_S), streams (1: one chain on all cores; 2: two batches at once,
-// each on one torch thread, the solve stage's default on 2 cores). Frames/s =
-// items_per_second.
+// 1 int8 D_S (its 128-256-channel layers in float Winograd, the default), 2 int8 E and D_S,
+// 3 int8 D_S with no Winograd layer, as before session 19), streams (1: one chain on all
+// cores; 2: two batches at once, each on one torch thread, the solve stage's default on 2
+// cores). Frames/s = items_per_second.
 void BM_Chain(benchmark::State& state) {
   const int res = static_cast<int>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
@@ -118,12 +120,12 @@ void BM_Chain(benchmark::State& state) {
   const double flops = static_cast<double>(deepfake::EncodeDecodeFlops(model.options()) +
                                            deepfake::EncodeFlops(model.options()));
   state.counters["GFLOP_per_frame"] = flops / 1e9;
-  state.counters["GFLOPs"] = benchmark::Counter(flops / 1e9 * state.iterations() * batch,
-                                                benchmark::Counter::kIsRate);
+  state.counters["GFLOPs"] = benchmark::Counter(
+      flops / 1e9 * state.iterations() * batch * streams, benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Chain)
-    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2}, {1, 2}})
-    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2}, {1, 2}})
+    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2, 3}, {1, 2}})
+    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2, 3}, {1, 2}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
