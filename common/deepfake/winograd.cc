@@ -147,8 +147,9 @@ torch::Tensor WinogradConv3x3::Forward(const torch::Tensor& input, double leaky_
   float* yp = y.data_ptr<float>();
   const float* bp = bias_.data_ptr<float>();
   // Blocks of equal size up to kMaxTileBlock, so a small layer (one tile per 4x4 image)
-  // multiplies no rows of zeros.
-  const int64_t blocks = (tiles + kMaxTileBlock - 1) / kMaxTileBlock;
+  // multiplies no rows of zeros, and at least one per intra-op thread.
+  const int64_t blocks = std::min<int64_t>(
+      tiles, std::max<int64_t>((tiles + kMaxTileBlock - 1) / kMaxTileBlock, at::get_num_threads()));
   const int64_t block_tiles = (tiles + blocks - 1) / blocks;
   at::parallel_for(0, blocks, 1, [&](int64_t first, int64_t last) {
     torch::Tensor v = torch::empty({kPoints, block_tiles, channels});
