@@ -146,10 +146,12 @@ torch::Tensor WinogradConv3x3::Forward(const torch::Tensor& input, double leaky_
   const float* xp = x.data_ptr<float>();
   float* yp = y.data_ptr<float>();
   const float* bp = bias_.data_ptr<float>();
+  if (tiles == 0) return y.permute({0, 3, 1, 2});
   // Blocks of equal size up to kMaxTileBlock, so a small layer (one tile per 4x4 image)
   // multiplies no rows of zeros, and at least one per intra-op thread.
-  const int64_t blocks = std::min<int64_t>(
-      tiles, std::max<int64_t>((tiles + kMaxTileBlock - 1) / kMaxTileBlock, at::get_num_threads()));
+  const int64_t blocks =
+      std::min<int64_t>(tiles, std::max<int64_t>((tiles + kMaxTileBlock - 1) / kMaxTileBlock,
+                                                 at::get_num_threads()));
   const int64_t block_tiles = (tiles + blocks - 1) / blocks;
   at::parallel_for(0, blocks, 1, [&](int64_t first, int64_t last) {
     torch::Tensor v = torch::empty({kPoints, block_tiles, channels});
@@ -170,7 +172,8 @@ torch::Tensor WinogradConv3x3::Forward(const torch::Tensor& input, double leaky_
           for (int j = 0; j < kIn; ++j) {
             const int64_t yy = oy - 1 + i, xx = ox - 1 + j;
             const bool inside = yy >= 0 && yy < h && xx >= 0 && xx < w;
-            src[i * kIn + j] = inside ? xp + ((image * h + yy) * w + xx) * channels : zeros.data();
+            src[i * kIn + j] =
+                inside ? xp + ((image * h + yy) * w + xx) * channels : zeros.data();
             dst[i * kIn + j] = vp + ((i * kIn + j) * block_tiles + t) * channels;
           }
         }

@@ -93,5 +93,11 @@ TEST(WinogradConv3x3Test, RejectsTheWrongChannelCount) {
   EXPECT_THROW(w.Forward(torch::randn({1, 5, 8, 8})), c10::Error);
 }
 
+TEST(WinogradConv3x3Test, EmptyBatch) {
+  torch::NoGradGuard no_grad;
+  const WinogradConv3x3 w(*Layer(4, 6, 3, 1, 1));
+  EXPECT_EQ(w.Forward(torch::randn({0, 4, 8, 8})).sizes(), torch::IntArrayRef({0, 6, 8, 8}));
+}
+
 }  // namespace
 }  // namespace avatar::deepfake
