@@ -14,7 +14,7 @@ namespace avatar::deepfake {
 struct QuantizedNetworks::Net {
   std::vector<QuantPoint> points;                 // in the order the forward reaches them
   std::vector<const torch::nn::Conv2dImpl*> convs;  // in the order the forward calls them
-  std::vector<c10::IValue> packed;                // oneDNN-packed int8 weights of convs
+  std::vector<c10::IValue> packed;  // oneDNN-packed int8 weights of convs (none: Winograd)
   // Per conv, its float Winograd form where it runs so (Int8Options::winograd_min_channels),
   // else null.
   std::vector<std::unique_ptr<WinogradConv3x3>> winograd;
@@ -366,17 +366,22 @@ absl::Status QuantizedNetworks::Pack() {
     net->winograd.clear();
     for (size_t k = 0; k < net->convs.size(); ++k) {
       const torch::nn::Conv2dImpl& conv = *net->convs[k];
-      const bool winograd = options_.winograd_min_channels > 0 &&
+      const bool encoder = net == encoder_.get();
+      // The decoders' last convolution is the output (ObserveOps::Output), which writes the
+      // 8-bit image in int8.
+      const bool output = !encoder && k + 1 == net->convs.size();
+      const bool winograd = !output && options_.winograd_min_channels > 0 &&
                             WinogradConv3x3::Applies(conv) &&
                             conv.options.in_channels() >= options_.winograd_min_channels;
       net->winograd.push_back(winograd ? std::make_unique<WinogradConv3x3>(conv) : nullptr);
-      const bool encoder = net == encoder_.get();
+      if (winograd) {  // no int8 weights to pack
+        net->packed.emplace_back();
+        continue;
+      }
       // Under the exact 8-bit image input, 7-bit weights keep the pair sums in 16 bits.
       const int qmax = options_.reduce_range && encoder && k == 0 ? 63 : 127;
-      // The decoders' last convolution is the output (ObserveOps::Output).
-      const bool output = !encoder && k + 1 == net->convs.size();
       try {
-        net->packed.push_back(PackConv(*net->convs[k], qmax, output ? kDecoderOffset : 0.0));
+        net->packed.push_back(PackConv(conv, qmax, output ? kDecoderOffset : 0.0));
       } catch (const std::exception& e) {
         return absl::InternalError(absl::StrCat("packing int8 weights: ", e.what()));
       }
