@@ -16,7 +16,10 @@ COPY --from=build /src/third_party /opt/avatar/third_party
 # libpq, libcurl).
 RUN scripts/setup
 COPY --from=build /src/build/services/avatard/avatard /usr/local/bin/avatard
+# avatarctl runs remote commands with gRPC only and hands embedded ones to avatarctl-embedded,
+# which it finds in its own folder.
 COPY --from=build /src/build/clients/avatarctl/avatarctl /usr/local/bin/avatarctl
+COPY --from=build /src/build/clients/avatarctl/avatarctl-embedded /usr/local/bin/avatarctl-embedded
 VOLUME /data
 EXPOSE 50051
 ENTRYPOINT ["/usr/local/bin/avatard", "--data_dir=/data"]

@@ -1,5 +1,6 @@
-// Runs the built avatarctl binary as a subprocess (embedded server, temp --data_dir) and
-// checks exit codes, stdout and the "CODE: message" lines on stderr.
+// Runs the built avatarctl binaries as subprocesses (embedded server, temp --data_dir; or a
+// server this test starts on loopback) and checks exit codes, stdout and the "CODE: message"
+// lines on stderr.
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -16,6 +17,7 @@
 #include "absl/strings/strip.h"
 #include "common/util/ids.h"
 #include "gmock/gmock.h"
+#include "services/avatard/server.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 
@@ -25,6 +27,7 @@ namespace {
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
 using ::testing::MatchesRegex;
+using ::testing::Not;
 using ::testing::StartsWith;
 
 constexpr char kClip[] = AVATAR_SOURCE_DIR "/tests/data/grid/bbaf2n.mpg";
@@ -65,9 +68,11 @@ class AvatarctlTest : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
 
-  // Runs avatarctl with args (stdin from /dev/null; stdout/stderr are files, not TTYs).
-  RunResult Run(const std::vector<std::string>& args) {
-    std::string cmd = Quote(AVATARCTL_PATH);
+  // Runs binary (avatarctl by default) with args, after the shell assignments in env
+  // (stdin from /dev/null; stdout/stderr are files, not TTYs).
+  RunResult Run(const std::vector<std::string>& args, const std::string& env = "",
+                const char* binary = AVATARCTL_PATH) {
+    std::string cmd = absl::StrCat(env, " ", Quote(binary));
     for (const auto& a : args) absl::StrAppend(&cmd, " ", Quote(a));
     const std::string out = dir_ + "/stdout", err = dir_ + "/stderr";
     absl::StrAppend(&cmd, " </dev/null >", Quote(out), " 2>", Quote(err));
@@ -209,6 +214,57 @@ TEST_F(AvatarctlTest, AnalyzeOfAMissingFileIsNotFound) {
   RunResult r = Run({"analyze", dir_ + "/missing.mp4", "--json"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, StartsWith("NOT_FOUND: "));
+}
+
+// avatarctl runs the remote commands itself, so they work without avatarctl-embedded; the
+// command lines that need the embedded server or a local command are handed to it, and
+// without it they fail with the reason before anything is started.
+TEST_F(AvatarctlTest, RemoteCommandsNeedNoEmbeddedBinary) {
+  ServerOptions options;
+  options.mode = "all";
+  options.listen = "127.0.0.1:0";
+  options.data_dir = dir_ + "/server";
+  absl::StatusOr<std::unique_ptr<AvatarServer>> server = StartAvatarServer(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string remote = "--server=" + (*server)->address();
+  const std::string none = "AVATARCTL_EMBEDDED=" + Quote(dir_ + "/no-such-binary");
+
+  RunResult up = Run({remote, "upload", kClip}, none);
+  ASSERT_EQ(up.exit_code, 0) << up.err;
+  EXPECT_TRUE(IsWellFormedId(up.LastOutLine(), "vid")) << up.out;
+  RunResult status = Run({remote, "status", "job_0123456789abcdef"}, none);
+  EXPECT_EQ(status.exit_code, 1);
+  EXPECT_EQ(status.err, "NOT_FOUND: job 'job_0123456789abcdef' not found\n");
+
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"--data_dir=" + dir_ + "/data", "jobs"},
+        std::vector<std::string>{"export-template", "-o", dir_ + "/head.glb"}}) {
+    RunResult r = Run(args, none);
+    EXPECT_EQ(r.exit_code, 2) << args.back();
+    EXPECT_THAT(r.err, StartsWith("UNIMPLEMENTED: this command needs the embedded server"));
+    EXPECT_THAT(r.err, HasSubstr(dir_ + "/no-such-binary"));
+  }
+  EXPECT_FALSE(fs::exists(dir_ + "/data"));
+  EXPECT_FALSE(fs::exists(dir_ + "/head.glb"));
+  // A bad command line is still reported by avatarctl itself.
+  RunResult bad = Run({"--data_dir=" + dir_ + "/data", "jobs", "--limit", "many"}, none);
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_THAT(bad.err, StartsWith("INVALID_ARGUMENT: --limit needs an integer"));
+  (*server)->Shutdown();
+}
+
+// The dynamic loader lists what each binary loads (LD_TRACE_LOADED_OBJECTS, as ldd does).
+TEST_F(AvatarctlTest, OnlyTheEmbeddedBinaryLoadsTheBackendLibraries) {
+  RunResult thin = Run({}, "LD_TRACE_LOADED_OBJECTS=1");
+  RunResult full = Run({}, "LD_TRACE_LOADED_OBJECTS=1", AVATARCTL_EMBEDDED_PATH);
+  ASSERT_EQ(thin.exit_code, 0) << thin.err;
+  ASSERT_EQ(full.exit_code, 0) << full.err;
+  EXPECT_THAT(thin.out, HasSubstr("libgrpc++"));
+  for (const char* lib : {"libtorch", "libopencv", "libdlib", "libOpenImageIO"}) {
+    EXPECT_THAT(thin.out, Not(HasSubstr(lib))) << lib;
+  }
+  EXPECT_THAT(full.out, HasSubstr("libtorch"));
+  EXPECT_THAT(full.out, HasSubstr("libopencv"));
 }
 
 }  // namespace

@@ -1,17 +1,16 @@
 // Dispatch and argument parsing of avatarctl's local commands (see local_commands.h).
 #include "clients/avatarctl/local_commands.h"
 
+#include <cmath>
 #include <cstdio>
 #include <map>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "clients/avatarctl/cli_args.h"
-
 #include "common/face/analyze_file.h"
 #include "common/face/head_face_template.h"
-#include <cmath>
-
+#include "common/gltf/gltf_export.h"
 #include "common/head/template_head.h"
 #include "common/render/camera.h"
 #include "common/render/image_io.h"
@@ -19,52 +18,10 @@
 #include "common/rig/arkit.h"
 #include "common/rig/rig.h"
 #include "common/util/status_macros.h"
-#include "common/gltf/gltf_export.h"
 
 namespace avatar {
 
 namespace {
-
-struct LocalCommand {
-  const char* name;
-  const char* usage;
-  const char* help;
-  cli::FlagSpec spec;
-};
-
-const std::vector<LocalCommand>& LocalCommandTable() {
-  static const auto* table = new std::vector<LocalCommand>{
-      {"analyze", "analyze FILE [--json] [--max_frames N] [--frame_stride N] [--model PATH] "
-                  "[--no_details]",
-       "Face analysis of an image or video: landmarks, pose, lighting and the reason each\n"
-       "dropped frame is dropped. --json prints one JSON document; otherwise a summary.\n"
-       "--model: dlib 68-point shape predictor (default "
-       "/usr/share/dlib/shape_predictor_68_face_landmarks.dat).",
-       {{"max_frames", "frame_stride", "model"}, {"json", "no_details"}}},
-      {"render", "render --pitch P --yaw Y [--weights name=v,...] [--size PX] -o out.png",
-       "Renders the template head at pitch/yaw (degrees; pitch + = nose down, yaw + = nose\n"
-       "to the viewer's right) with ARKit blendshape weights in [0, 1] (a bare name = 1),\n"
-       "as a --size x --size PNG (default 512).",
-       {{"pitch", "yaw", "weights", "size", "o"}, {}}},
-      {"export-template", "export-template -o head.glb [--segmentation_texture]",
-       "Writes the rigged template head (52 ARKit morph targets, head/jaw skin) as GLB;\n"
-       "--segmentation_texture paints the face regions (T_seg) as its texture.",
-       {{"o"}, {"segmentation_texture"}}},
-  };
-  return *table;
-}
-
-const LocalCommand* FindLocal(const std::string& name) {
-  for (const auto& c : LocalCommandTable()) {
-    if (name == c.name) return &c;
-  }
-  return nullptr;
-}
-
-int NotInBuild(const std::string& command) {
-  cli::PrintError(absl::UnimplementedError(absl::StrCat(command, " is not in this build")));
-  return cli::kExitUsage;
-}
 
 int Fail(const absl::Status& status) {
   cli::PrintError(status);
@@ -199,16 +156,8 @@ int RunExportTemplate(const std::string& output, bool segmentation_texture) {
 
 }  // namespace
 
-bool IsLocalCommand(const std::string& command) { return FindLocal(command) != nullptr; }
-
-std::string LocalCommandsHelp() {
-  std::string text;
-  for (const auto& c : LocalCommandTable()) absl::StrAppend(&text, "  ", c.usage, "\n");
-  return text;
-}
-
 int RunLocalCommand(const std::string& command, const std::vector<std::string>& args) {
-  const LocalCommand* def = FindLocal(command);
+  const LocalCommandInfo* def = FindLocalCommand(command);
   if (def == nullptr) {
     return Usage(absl::InvalidArgumentError(absl::StrCat("unknown command '", command, "'")));
   }

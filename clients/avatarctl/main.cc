@@ -1,7 +1,9 @@
 // avatarctl: command-line client of the avatar backend. Without --server it starts the
 // all-in-one server in this process (data under --data_dir) and talks to it over loopback
 // through the SDK; with --server=HOST:PORT it talks to a remote server. All flags are read
-// here, into Options structs, before anything runs.
+// here, into Options structs, before anything runs. Built twice (embedded.h): avatarctl
+// hands the command lines that need the embedded server or a local command to
+// avatarctl-embedded, which runs everything itself.
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
@@ -11,10 +13,10 @@
 #include "absl/strings/str_cat.h"
 #include "clients/avatarctl/cli_args.h"
 #include "clients/avatarctl/commands.h"
+#include "clients/avatarctl/embedded.h"
 #include "clients/avatarctl/local_commands.h"
 #include "clients/avatarctl/session.h"
 #include "common/util/allocator.h"
-#include "common/util/torch_cpu_cache.h"
 #include "common/util/status_macros.h"
 
 namespace avatar {
@@ -285,7 +287,9 @@ int Main(const std::vector<std::string>& args) {
   }
   const std::string command = global->positional[0];
   const std::vector<std::string> rest(global->positional.begin() + 1, global->positional.end());
-  if (IsLocalCommand(command)) return RunLocalCommand(command, rest);
+  if (IsLocalCommand(command)) {
+    return EmbeddedServerAvailable() ? RunLocalCommand(command, rest) : HandOff(args);
+  }
 
   const CommandDef* def = nullptr;
   for (const auto& c : commands) {
@@ -318,6 +322,8 @@ int Main(const std::vector<std::string>& args) {
   if (!retries.ok()) return Usage(retries.status());
   connection.max_retries = static_cast<int>(*retries);
   if (absl::Status st = connection.Validate(); !st.ok()) return Usage(st);
+  // The command line is valid and needs the embedded server: avatarctl hands it over.
+  if (connection.server.empty() && !EmbeddedServerAvailable()) return HandOff(args);
 
   auto session = Session::Open(connection);
   if (!session.ok()) {
@@ -338,11 +344,10 @@ int Main(const std::vector<std::string>& args) {
 }  // namespace avatar
 
 int main(int argc, char** argv) {
-  // The embedded server streams uploads and artifacts through this process: the same heap
-  // settings as avatard's defaults (common/util/allocator.h).
+  // Uploads and downloads stream through this process (and, in avatarctl-embedded, through
+  // its embedded server): the same heap settings as avatard's defaults
+  // (common/util/allocator.h).
   avatar::ConfigureAllocator(avatar::AllocatorOptions()).IgnoreError();
-  // The embedded server trains and runs networks here: tensors come from the caching
-  // allocator, as in avatard (common/util/torch_cpu_cache.h).
-  avatar::InstallTorchCpuCache().IgnoreError();
+  avatar::InitProcess();
   return avatar::Main(std::vector<std::string>(argv + 1, argv + argc));
 }

@@ -4,9 +4,8 @@
 #include <system_error>
 
 #include "absl/strings/str_cat.h"
+#include "clients/avatarctl/embedded.h"
 #include "common/util/status_macros.h"
-
-#include "services/avatard/server.h"
 
 namespace avatar {
 
@@ -27,10 +26,6 @@ absl::Status ConnectionOptions::Validate() const {
   return absl::OkStatus();
 }
 
-bool EmbeddedServerAvailable() {
-  return true;
-}
-
 absl::StatusOr<std::unique_ptr<Session>> Session::Open(const ConnectionOptions& options) {
   RETURN_IF_ERROR(options.Validate());
   std::unique_ptr<Session> session(new Session());
@@ -45,11 +40,7 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Open(const ConnectionOptions& 
           "cannot create data dir '", options.data_dir, "': ", ec.message(),
           "; pass --data_dir=DIR"));
     }
-    ServerOptions server_options;
-    server_options.mode = "all";
-    server_options.listen = "127.0.0.1:0";
-    server_options.data_dir = options.data_dir;
-    auto server = StartAvatarServer(server_options);
+    auto server = StartEmbeddedServer(options.data_dir);
     if (!server.ok()) return Annotate(server.status(), "starting the embedded server");
     session->server_ = *std::move(server);
     client_options.server = session->server_->address();

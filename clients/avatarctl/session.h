@@ -13,7 +13,7 @@
 
 namespace avatar {
 
-class AvatarServer;
+class EmbeddedServer;
 
 struct ConnectionOptions {
   // "host:port"; empty starts the embedded server.
@@ -32,9 +32,6 @@ struct ConnectionOptions {
   absl::Status Validate() const;
 };
 
-// True when this binary can run the embedded server (avatar_server was linked in).
-bool EmbeddedServerAvailable();
-
 class Session {
  public:
   static absl::StatusOr<std::unique_ptr<Session>> Open(const ConnectionOptions& options);
@@ -47,7 +44,7 @@ class Session {
 
  private:
   Session() = default;
-  std::unique_ptr<AvatarServer> server_;
+  std::unique_ptr<EmbeddedServer> server_;
   std::unique_ptr<AvatarClient> client_;
 };
 
