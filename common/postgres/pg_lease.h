@@ -45,7 +45,8 @@ class Lease {
   static absl::StatusOr<std::unique_ptr<Lease>> Acquire(const LeaseOptions& options,
                                                         std::function<void()> on_lost);
   // As Acquire, but while another session holds the lease or the server cannot be reached,
-  // tries again every wait.poll_s until it gets it; CANCELLED when wait.cancel fires,
+  // tries again every wait.poll_s until it gets it, on one session for the whole wait
+  // (reconnecting only when it breaks); CANCELLED when wait.cancel fires,
   // INVALID_ARGUMENT for a bad poll_s. Other errors (e.g. a refused login) are returned at
   // once, since waiting would not cure them.
   static absl::StatusOr<std::unique_ptr<Lease>> AcquireWhenFree(const LeaseOptions& options,

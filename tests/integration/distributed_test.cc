@@ -270,8 +270,29 @@ TEST(DistributedTest, StandbyCoordinatorTakesOverARunningJob) {
   ExpectIngestResumedThenCancel(*taken_over, job_id);
 }
 
+// The backend pids of the coordinators' lease sessions that do not hold an advisory lock (a
+// waiting standby's), as a sorted list.
+std::vector<std::string> WaitingLeaseSessions(const PostgresTestServer& pg) {
+  PGconn* c = PQconnectdb(pg.conninfo().c_str());
+  PGresult* r = PQexec(c,
+                       "SELECT a.pid FROM pg_stat_activity a WHERE a.application_name LIKE "
+                       "'avatard coordinator on %' AND NOT EXISTS (SELECT 1 FROM pg_locks l "
+                       "WHERE l.pid = a.pid AND l.locktype = 'advisory' AND l.granted) "
+                       "ORDER BY a.pid");
+  std::vector<std::string> pids;
+  if (PQresultStatus(r) == PGRES_TUPLES_OK) {
+    for (int i = 0; i < PQntuples(r); ++i) pids.push_back(PQgetvalue(r, i, 0));
+  } else {
+    ADD_FAILURE() << PQresultErrorMessage(r);
+  }
+  PQclear(r);
+  PQfinish(c);
+  return pids;
+}
+
 // A standby that is told to stop (avatard: SIGTERM) while it waits returns CANCELLED at once,
-// having started nothing; the active coordinator is untouched.
+// having started nothing; the active coordinator is untouched. While it waits it keeps one
+// session (it does not reconnect at every poll).
 TEST(DistributedTest, StandbyStopsWaitingWhenCancelled) {
   absl::StatusOr<std::unique_ptr<PostgresTestServer>> pg = PostgresTestServer::Start();
   ASSERT_TRUE(pg.ok()) << pg.status();
@@ -281,10 +302,15 @@ TEST(DistributedTest, StandbyStopsWaitingWhenCancelled) {
   ServerOptions s = o;
   s.data_dir = standby_dir.path();
   s.standby = true;
+  s.standby_poll_s = 0.1;
   CancelToken stop;
   s.cancel = &stop;
   auto standby = std::async(std::launch::async, [&] { return StartAvatarServer(s); });
-  EXPECT_EQ(standby.wait_for(std::chrono::seconds(1)), std::future_status::timeout);
+  EXPECT_EQ(standby.wait_for(std::chrono::milliseconds(500)), std::future_status::timeout);
+  const std::vector<std::string> waiting = WaitingLeaseSessions(**pg);
+  EXPECT_EQ(waiting.size(), 1u);
+  EXPECT_EQ(standby.wait_for(std::chrono::milliseconds(500)), std::future_status::timeout);
+  EXPECT_EQ(WaitingLeaseSessions(**pg), waiting) << "the standby's session changed while it waited";
   stop.Cancel();
   ASSERT_EQ(standby.wait_for(std::chrono::seconds(2)), std::future_status::ready)
       << "the standby kept waiting after it was cancelled";
