@@ -85,8 +85,9 @@ const std::array<int, kExpressionDim>& ExpressionControls() {
   return kIndices;
 }
 
-MlpImpl::MlpImpl(int in, const std::vector<int>& hidden, int out, double leaky_slope)
-    : leaky_slope_(leaky_slope) {
+MlpImpl::MlpImpl(int in, const std::vector<int>& hidden, int out, double leaky_slope,
+                 double output_margin)
+    : leaky_slope_(leaky_slope), output_margin_(output_margin) {
   int c_in = in;
   for (size_t i = 0; i <= hidden.size(); ++i) {
     const int c_out = i < hidden.size() ? hidden[i] : out;
@@ -101,15 +102,18 @@ torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
   for (size_t i = 0; i + 1 < layers_.size(); ++i) {
     h = torch::leaky_relu(layers_[i]->forward(h), leaky_slope_);
   }
-  return torch::sigmoid(layers_.back()->forward(h));
+  const torch::Tensor y = torch::sigmoid(layers_.back()->forward(h));
+  if (output_margin_ == 0) return y;
+  return y * (1 + 2 * output_margin_) - output_margin_;
 }
 
 Networks::Networks(const RegressorOptions& o, int dim)
     : options(o),
       embedding_dim(dim),
       pose(dim, o.pose_hidden, kPoseDim, o.leaky_slope),
-      jaw(dim + kPoseDim, o.jaw_hidden, kJawDim, o.leaky_slope),
-      expression(dim + kPoseDim + kJawDim, o.expression_hidden, kExpressionDim, o.leaky_slope),
+      jaw(dim + kPoseDim, o.jaw_hidden, kJawDim, o.leaky_slope, o.weight_output_margin),
+      expression(dim + kPoseDim + kJawDim, o.expression_hidden, kExpressionDim, o.leaky_slope,
+                 o.weight_output_margin),
       landmark(kPoseDim + kJawDim + kExpressionDim, o.landmark_hidden, kLandmarkDim,
                o.leaky_slope),
       embedding_mean(torch::zeros({dim})),
@@ -146,6 +150,7 @@ void Networks::Save(torch::serialize::OutputArchive& archive) const {
   archive.write("real_embedding_std", real_embedding_std, /*is_buffer=*/true);
   archive.write("options/standardize_real_separately",
                 c10::IValue(options.standardize_real_separately));
+  archive.write("options/weight_output_margin", c10::IValue(options.weight_output_margin));
   const std::pair<const char*, const torch::nn::Module*> modules[] = {
       {"P", pose.get()}, {"J", jaw.get()}, {"W", expression.get()}, {"L", landmark.get()}};
   for (const auto& [key, module] : modules) {
@@ -184,6 +189,11 @@ absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputAr
   if (archive.try_read("options/standardize_real_separately", v)) {
     if (!v.isBool()) return NotARegressor("options/standardize_real_separately");
     o.standardize_real_separately = v.toBool();
+  }
+  // Absent in models saved before the option existed (then the plain sigmoid).
+  if (archive.try_read("options/weight_output_margin", v)) {
+    if (!v.isDouble()) return NotARegressor("options/weight_output_margin");
+    o.weight_output_margin = v.toDouble();
   }
   if (absl::Status s = o.Validate(); !s.ok()) {
     return NotARegressor(absl::StrCat("bad stored options: ", s.message()));

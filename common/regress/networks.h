@@ -1,5 +1,6 @@
 // libtorch modules of the regressor (internal: includes <torch/torch.h>; the public header is
-// regressor.h). Four MLPs, each Linear + leaky ReLU per hidden layer and a sigmoid output:
+// regressor.h). Four MLPs, each Linear + leaky ReLU per hidden layer and a sigmoid output
+// (J's and W's widened by RegressorOptions::weight_output_margin):
 //   P: e_std (D)                      -> 3  (pitch, yaw, roll, each in [0, 1] of [-r, r] deg)
 //   J: e_std ++ P (D + 3)             -> 4  (JawControls(), ARKit weights)
 //   W: e_std ++ P ++ J (D + 7)        -> 48 (ExpressionControls(), ARKit weights)
@@ -34,12 +35,15 @@ const std::array<int, kExpressionDim>& ExpressionControls();
 
 class MlpImpl : public torch::nn::Module {
  public:
-  MlpImpl(int in, const std::vector<int>& hidden, int out, double leaky_slope);
+  // output_margin m: the output is (1 + 2m) sigmoid(z) - m (plain sigmoid at 0), unclamped.
+  MlpImpl(int in, const std::vector<int>& hidden, int out, double leaky_slope,
+          double output_margin = 0);
   torch::Tensor forward(const torch::Tensor& x);
 
  private:
   std::vector<torch::nn::Linear> layers_;
   double leaky_slope_;
+  double output_margin_;
 };
 TORCH_MODULE(Mlp);
 

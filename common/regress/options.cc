@@ -42,6 +42,11 @@ absl::Status RegressorOptions::Validate() const {
   if (!std::isfinite(leaky_slope) || leaky_slope < 0 || leaky_slope >= 1) {
     return Invalid(absl::StrCat("leaky_slope = ", leaky_slope, " must be in [0, 1)"));
   }
+  if (!std::isfinite(weight_output_margin) || weight_output_margin < 0 ||
+      weight_output_margin > 0.5) {
+    return Invalid(
+        absl::StrCat("weight_output_margin = ", weight_output_margin, " must be in [0, 0.5]"));
+  }
   if (absl::Status s = CheckRange(pitch_range_deg, "pitch_range_deg"); !s.ok()) return s;
   if (absl::Status s = CheckRange(yaw_range_deg, "yaw_range_deg"); !s.ok()) return s;
   if (absl::Status s = CheckRange(roll_range_deg, "roll_range_deg"); !s.ok()) return s;

@@ -317,9 +317,12 @@ absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& emb
         r.yaw_deg = FromUnit(pp[i * kPoseDim + 1], o.yaw_range_deg);
         r.roll_deg = FromUnit(pp[i * kPoseDim + 2], o.roll_range_deg);
         r.weights.resize(kNumControls);
-        for (int k = 0; k < kJawDim; ++k) r.weights[JawControls()[k]] = jp[i * kJawDim + k];
+        // Clamped: with a weight_output_margin the outputs span [-m, 1 + m].
+        for (int k = 0; k < kJawDim; ++k) {
+          r.weights[JawControls()[k]] = std::clamp(jp[i * kJawDim + k], 0.f, 1.f);
+        }
         for (int k = 0; k < kExpressionDim; ++k) {
-          r.weights[ExpressionControls()[k]] = wp[i * kExpressionDim + k];
+          r.weights[ExpressionControls()[k]] = std::clamp(wp[i * kExpressionDim + k], 0.f, 1.f);
         }
         std::copy(lp + i * kLandmarkDim, lp + (i + 1) * kLandmarkDim, r.landmarks.data());
       }

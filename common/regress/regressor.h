@@ -35,6 +35,12 @@ struct RegressorOptions {
   std::vector<int> expression_hidden = {256, 256};
   std::vector<int> landmark_hidden = {256, 256};
   double leaky_slope = 0.2;
+  // J's and W's outputs (the 52 weights) are (1 + 2m) sigmoid(z) - m, trained unclamped and
+  // clamped to [0, 1] only in Predict, so 0 and 1 are reached at finite logits. With m = 0
+  // (METHOD.md §9's plain sigmoid) a weight whose target is 0 sits where the sigmoid's
+  // gradient vanishes (~2 y^2 under the squared loss), so rest weights settle a few hundredths
+  // open and noise only lifts them. In [0, 0.5]; pose and landmark outputs stay plain.
+  double weight_output_margin = 0.0;
   // Pose outputs are sigmoids mapped linearly onto [-range, range] degrees.
   double pitch_range_deg = 45;
   double yaw_range_deg = 90;

@@ -28,6 +28,13 @@ constexpr double kMaxLandmarkError = 0.05;  // measured 0.033 - 0.035 (mean Eucl
 constexpr double kMinPoseJawGainOverMean = 3.0;
 constexpr double kMinWeightLandmarkGainOverMean = 2.0;
 
+// weight_output_margin 0.1 against the plain sigmoid (RegressorOutputMarginTest): rest
+// weights' MAE at most this fraction, at least this fraction of them exactly 0, the active
+// weights' MAE at most this factor.
+// Measured: rest MAE 0.0233 against 0.0260 (0.90x), 50 % exactly 0 (plain: none), active MAE
+// 0.100 against 0.118 (0.85x).
+constexpr double kRestGain = 0.95, kMinExactZero = 0.3, kActiveSlack = 0.95;
+
 struct Metrics {
   double pose_mae_deg = 0, yaw_mae_deg = 0, jaw_mae = 0, weight_rmse = 0, landmark_error = 0;
 };
@@ -604,6 +611,68 @@ TEST_F(RegressorInputTest, ProgressCoversAllStagesAndSameSeedIsDeterministic) {
   }
 }
 
+// Mean |error| of the 52 weights on the test entries whose truth is exactly 0 (rest) and on
+// the others (active), and the fraction of rest entries predicted exactly 0.
+struct RestActive {
+  double rest_mae = 0, active_mae = 0, rest_exact_zero = 0;
+};
+RestActive ScoreRestActive(const std::vector<Prediction>& pred,
+                           const std::vector<SyntheticExample>& truth) {
+  RestActive r;
+  int rest = 0, active = 0;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    for (int c = 0; c < kNumControls; ++c) {
+      const double t = truth[i].weights[c], p = pred[i].weights[c];
+      EXPECT_GE(p, 0);
+      EXPECT_LE(p, 1);
+      if (t == 0) {
+        r.rest_mae += std::abs(p);
+        r.rest_exact_zero += p == 0 ? 1 : 0;
+        ++rest;
+      } else {
+        r.active_mae += std::abs(p - t);
+        ++active;
+      }
+    }
+  }
+  r.rest_mae /= rest;
+  r.rest_exact_zero /= rest;
+  r.active_mae /= active;
+  return r;
+}
+
+// The toy's weights are 0 three times in four. A plain sigmoid never outputs 0 and its
+// squared-loss gradient vanishes near it; with a margin the rest weights reach 0.
+TEST(RegressorOutputMarginTest, RestWeightsReachZeroWithoutLosingActiveOnes) {
+  const ToySets t = DrawToySets(0);
+  const Embeddings& test_e = t.test_e;
+  const std::vector<SyntheticExample>& test = t.test;
+  RegressorOptions plain = SmallOptions(), margin = SmallOptions();
+  margin.weight_output_margin = 0.1;
+  auto a = Regressor::Train(t.syn_e, t.syn, Embeddings(), {}, plain);
+  auto b = Regressor::Train(t.syn_e, t.syn, Embeddings(), {}, margin);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  const RestActive ra = ScoreRestActive(*(*a)->Predict(test_e), test);
+  const RestActive rb = ScoreRestActive(*(*b)->Predict(test_e), test);
+  std::cout << "plain sigmoid: rest MAE " << ra.rest_mae << " (exact 0: " << ra.rest_exact_zero
+            << "), active MAE " << ra.active_mae << "\nmargin 0.1: rest MAE " << rb.rest_mae
+            << " (exact 0: " << rb.rest_exact_zero << "), active MAE " << rb.active_mae << "\n";
+  EXPECT_LT(rb.rest_mae, kRestGain * ra.rest_mae);
+  EXPECT_GT(rb.rest_exact_zero, kMinExactZero);
+  EXPECT_LT(ra.rest_exact_zero, 0.01);
+  EXPECT_LT(rb.active_mae, kActiveSlack * ra.active_mae);
+
+  // The margin is stored with the model: a round trip predicts bit for bit.
+  absl::StatusOr<std::string> bytes = (*b)->ToBytes();
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  absl::StatusOr<std::unique_ptr<Regressor>> loaded = Regressor::FromBytes(*bytes, 1);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ((*loaded)->options().weight_output_margin, 0.1);
+  const std::vector<Prediction> pb = *(*b)->Predict(test_e), pl = *(*loaded)->Predict(test_e);
+  for (size_t i = 0; i < pb.size(); ++i) EXPECT_EQ(pb[i].weights, pl[i].weights);
+}
+
 TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
   EXPECT_TRUE(RegressorOptions().Validate().ok());
   struct Case {
@@ -624,6 +693,9 @@ TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
       {[](RegressorOptions& o) { o.leaky_slope = 1; }, "leaky_slope = 1 must be in [0, 1)"},
       {[](RegressorOptions& o) { o.real_landmark_weight = -1; }, "real_landmark_weight = -1"},
       {[](RegressorOptions& o) { o.num_threads = -2; }, "num_threads = -2"},
+      {[](RegressorOptions& o) { o.weight_output_margin = 0.6; },
+       "weight_output_margin = 0.6 must be in [0, 0.5]"},
+      {[](RegressorOptions& o) { o.weight_output_margin = -0.1; }, "weight_output_margin = -0.1"},
   };
   for (const Case& c : cases) {
     RegressorOptions o;

@@ -12,6 +12,7 @@
 //                [--stage1_steps=N] [--stage2_steps=N] [--real_landmark_weight=W]
 //                [--real_label_weight=W [--real_label_max_rms_iod=R]]
 //                [--regressor_reads_input_latent] [--standardize_real_separately]
+//                [--weight_output_margin=M] [--regressor_seed=S]
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
@@ -64,6 +65,10 @@ ABSL_FLAG(bool, standardize_real_separately,
           avatar::MotionStageOptions{}.regressor.standardize_real_separately,
           "standardise the real embeddings by the real frames' own statistics "
           "(RegressorOptions::standardize_real_separately)");
+ABSL_FLAG(int64_t, regressor_seed, -1,
+          "override RegressorOptions::seed (the MLPs' initialisation and batches)");
+ABSL_FLAG(double, weight_output_margin, -1,
+          "override RegressorOptions::weight_output_margin (0 = METHOD.md's plain sigmoid)");
 ABSL_FLAG(double, real_label_max_rms_iod, -1,
           "override the fit RMS / IOD above which a real frame gets no pseudo-label");
 ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised crop units)");
@@ -208,6 +213,12 @@ absl::Status Run() {
   }
   options.regressor_reads_input_latent = absl::GetFlag(FLAGS_regressor_reads_input_latent);
   ro.standardize_real_separately = absl::GetFlag(FLAGS_standardize_real_separately);
+  if (absl::GetFlag(FLAGS_regressor_seed) >= 0) {
+    ro.seed = static_cast<uint64_t>(absl::GetFlag(FLAGS_regressor_seed));
+  }
+  if (absl::GetFlag(FLAGS_weight_output_margin) >= 0) {
+    ro.weight_output_margin = absl::GetFlag(FLAGS_weight_output_margin);
+  }
   if (absl::GetFlag(FLAGS_real_label_max_rms_iod) >= 0) {
     options.real_label_max_rms_iod = absl::GetFlag(FLAGS_real_label_max_rms_iod);
   }
