@@ -88,6 +88,10 @@ struct MotionStageOptions {
     o.landmark_delta = 0.003;
     o.real_label_weight = 50;
     o.standardize_real_separately = true;
+    // J's and W's outputs reach 0 at a finite logit: on two avatar clips, re-run with seeds
+    // 1 and 2, jawOpen MAE 0.066 -> 0.058 and 0.079 -> 0.068, the 52-weight RMSE lower in all
+    // four runs (docs/PERFORMANCE.md, session 20).
+    o.weight_output_margin = 0.1;
     return o;
   }();
   // The stage-3 real hinge weight instead, when the synthetic landmark labels are calibrated
