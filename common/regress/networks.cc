@@ -109,7 +109,7 @@ torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
 
 Networks::Networks(const RegressorOptions& o, int dim)
     : options(o),
-      embedding_dim(dim),
+      input_dim(dim),
       pose(dim, o.pose_hidden, kPoseDim, o.leaky_slope),
       jaw(dim + kPoseDim, o.jaw_hidden, kJawDim, o.leaky_slope, o.weight_output_margin),
       expression(dim + kPoseDim + kJawDim, o.expression_hidden, kExpressionDim, o.leaky_slope,
@@ -135,7 +135,7 @@ std::vector<torch::Tensor> Networks::PoseJawExpressionParameters() const {
 
 void Networks::Save(torch::serialize::OutputArchive& archive) const {
   archive.write("format", c10::IValue(std::string(kFormat)));
-  archive.write("embedding_dim", c10::IValue(static_cast<int64_t>(embedding_dim)));
+  archive.write("embedding_dim", c10::IValue(static_cast<int64_t>(input_dim)));
   for (const WidthField& f : kWidthFields) {
     archive.write(f.key, c10::IValue(ToInt64(options.*f.field)));
   }
@@ -151,6 +151,7 @@ void Networks::Save(torch::serialize::OutputArchive& archive) const {
   archive.write("options/standardize_real_separately",
                 c10::IValue(options.standardize_real_separately));
   archive.write("options/weight_output_margin", c10::IValue(options.weight_output_margin));
+  archive.write("options/landmark_inputs", c10::IValue(options.landmark_inputs));
   const std::pair<const char*, const torch::nn::Module*> modules[] = {
       {"P", pose.get()}, {"J", jaw.get()}, {"W", expression.get()}, {"L", landmark.get()}};
   for (const auto& [key, module] : modules) {
@@ -195,8 +196,18 @@ absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputAr
     if (!v.isDouble()) return NotARegressor("options/weight_output_margin");
     o.weight_output_margin = v.toDouble();
   }
+  // Absent in models saved before the option existed (then the embedding alone).
+  if (archive.try_read("options/landmark_inputs", v)) {
+    if (!v.isBool()) return NotARegressor("options/landmark_inputs");
+    o.landmark_inputs = v.toBool();
+  }
   if (absl::Status s = o.Validate(); !s.ok()) {
     return NotARegressor(absl::StrCat("bad stored options: ", s.message()));
+  }
+  if (o.landmark_inputs && dim <= kLandmarkDim) {
+    return NotARegressor(absl::StrCat("embedding_dim ", dim,
+                                      " leaves no embedding columns besides the ", kLandmarkDim,
+                                      " landmark inputs"));
   }
   auto nets = std::make_unique<Networks>(o, dim);
   ASSIGN_OR_RETURN(const bool has_synthetic,

@@ -2,6 +2,8 @@
 // regressor.h). Four MLPs, each Linear + leaky ReLU per hidden layer and a sigmoid output
 // (J's and W's widened by RegressorOptions::weight_output_margin):
 //   P: e_std (D)                      -> 3  (pitch, yaw, roll, each in [0, 1] of [-r, r] deg)
+// (D: the embedding's columns, plus the 136 landmark columns with
+// RegressorOptions::landmark_inputs)
 //   J: e_std ++ P (D + 3)             -> 4  (JawControls(), ARKit weights)
 //   W: e_std ++ P ++ J (D + 7)        -> 48 (ExpressionControls(), ARKit weights)
 //   L: P ++ J ++ W (55)               -> 136 (68 x (x, y), normalised to [0, 1])
@@ -48,7 +50,8 @@ class MlpImpl : public torch::nn::Module {
 TORCH_MODULE(Mlp);
 
 struct Networks {
-  Networks(const RegressorOptions& options, int embedding_dim);
+  // input_dim: D, the columns the MLPs read (the embedding's and any landmark columns).
+  Networks(const RegressorOptions& options, int input_dim);
 
   // Inputs and outputs are normalised: pose in [0, 1] per angle, weights in [0, 1].
   // Synthetic statistics for synthetic rows; the real set's own for real rows (the same
@@ -72,7 +75,8 @@ struct Networks {
   void Save(torch::serialize::OutputArchive& archive) const;
 
   RegressorOptions options;
-  int embedding_dim;
+  int input_dim;  // stored as "embedding_dim" (the same before landmark_inputs existed)
+  int LandmarkColumns() const { return options.landmark_inputs ? kLandmarkDim : 0; }
   Mlp pose, jaw, expression, landmark;
   torch::Tensor embedding_mean, embedding_std;            // [D] float, synthetic set
   torch::Tensor real_embedding_mean, real_embedding_std;  // [D] float, real set

@@ -47,6 +47,24 @@ absl::Status RegressorOptions::Validate() const {
     return Invalid(
         absl::StrCat("weight_output_margin = ", weight_output_margin, " must be in [0, 0.5]"));
   }
+  if (!landmark_input_noise_iod.empty()) {
+    if (!landmark_inputs) return Invalid("landmark_input_noise_iod needs landmark_inputs");
+    if (landmark_input_noise_iod.size() != kNumLandmarks) {
+      return Invalid(absl::StrCat("landmark_input_noise_iod has ", landmark_input_noise_iod.size(),
+                                  " entries, expected ", kNumLandmarks));
+    }
+    for (size_t k = 0; k < landmark_input_noise_iod.size(); ++k) {
+      const double v = landmark_input_noise_iod[k];
+      if (!std::isfinite(v) || v < 0 || v > 1) {
+        return Invalid(
+            absl::StrCat("landmark_input_noise_iod[", k, "] = ", v, " must be in [0, 1]"));
+      }
+    }
+  }
+  if (!std::isfinite(real_landmark_input_noise_scale) || real_landmark_input_noise_scale < 0) {
+    return Invalid(absl::StrCat("real_landmark_input_noise_scale = ",
+                                real_landmark_input_noise_scale, " must be >= 0"));
+  }
   if (absl::Status s = CheckRange(pitch_range_deg, "pitch_range_deg"); !s.ok()) return s;
   if (absl::Status s = CheckRange(yaw_range_deg, "yaw_range_deg"); !s.ok()) return s;
   if (absl::Status s = CheckRange(roll_range_deg, "roll_range_deg"); !s.ok()) return s;

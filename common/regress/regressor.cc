@@ -105,6 +105,25 @@ torch::Tensor LandmarkTensor(const std::vector<const NormalizedLandmarks*>& m) {
   return t;
 }
 
+// Per-axis deviation [N, 136] of a detector's error on each sample's landmarks, from the
+// RMS Euclidean error per landmark as a fraction of the inter-ocular distance (outer eye
+// corners 36 to 45, as fit::InterOcularPx, measured on the sample itself).
+torch::Tensor LandmarkNoise(const std::vector<const NormalizedLandmarks*>& landmarks,
+                            const std::vector<double>& noise_iod, double scale) {
+  torch::Tensor t = torch::empty({static_cast<int64_t>(landmarks.size()), kLandmarkDim});
+  float* out = t.data_ptr<float>();
+  for (size_t i = 0; i < landmarks.size(); ++i) {
+    const NormalizedLandmarks& m = *landmarks[i];
+    const double iod = (m.row(36) - m.row(45)).norm();
+    for (int k = 0; k < kNumLandmarks; ++k) {
+      const float sd = static_cast<float>(scale * noise_iod[k] * iod / std::sqrt(2.0));
+      out[i * kLandmarkDim + 2 * k] = sd;
+      out[i * kLandmarkDim + 2 * k + 1] = sd;
+    }
+  }
+  return t;
+}
+
 // Per-column mean and (floored) deviation of e's rows.
 void StandardizationOf(const torch::Tensor& e, torch::Tensor* mean, torch::Tensor* sd) {
   *mean = e.mean(0);
@@ -173,16 +192,27 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
   const bool real_separately = options.standardize_real_separately && real.size() >= 2;
   RETURN_IF_ERROR(TorchCall("regressor training", [&] {
     SetTorchThreads(options.num_threads);
-    const int dim = static_cast<int>(synthetic_embeddings.cols());
+    TrainingTensors d;
+    std::vector<const NormalizedLandmarks*> synthetic_m, real_m;
+    for (const SyntheticExample& s : synthetic) synthetic_m.push_back(&s.landmarks);
+    d.synthetic_m = LandmarkTensor(synthetic_m);
+    for (const RealExample& r : real) real_m.push_back(&r.landmarks);
+    d.real_m = LandmarkTensor(real_m);
+    const int landmark_columns = options.landmark_inputs ? kLandmarkDim : 0;
+    const int dim = static_cast<int>(synthetic_embeddings.cols()) + landmark_columns;
     {
       std::lock_guard<std::mutex> lock(InitMutex());
       torch::manual_seed(options.seed);
       impl->nets = std::make_unique<Networks>(options, dim);
     }
     Networks& nets = *impl->nets;
-    const torch::Tensor se = EmbeddingTensor(synthetic_embeddings);
-    const torch::Tensor re =
-        real.empty() ? torch::empty({0, dim}) : EmbeddingTensor(real_embeddings);
+    torch::Tensor se = EmbeddingTensor(synthetic_embeddings);
+    torch::Tensor re = real.empty() ? torch::empty({0, dim - landmark_columns})
+                                    : EmbeddingTensor(real_embeddings);
+    if (options.landmark_inputs) {
+      se = torch::cat({se, d.synthetic_m}, 1);
+      re = torch::cat({re, d.real_m}, 1);
+    }
     StandardizationOf(se, &nets.embedding_mean, &nets.embedding_std);
     nets.real_embedding_mean = nets.embedding_mean;
     nets.real_embedding_std = nets.embedding_std;
@@ -193,17 +223,32 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
       // face) varies by its noise alone, and scaling that up to unit variance made the
       // predictions jitter (docs/PERFORMANCE.md, session 13).
       nets.real_embedding_std = torch::maximum(real_sd, nets.embedding_std);
+      if (landmark_columns > 0) {
+        // The landmarks are in the same units in both domains (the marker calibration makes
+        // them the same points), and the clip's mean landmarks are its average expression:
+        // standardising them away would hide it.
+        const int64_t first = dim - landmark_columns;
+        nets.real_embedding_mean.narrow(0, first, landmark_columns)
+            .copy_(nets.embedding_mean.narrow(0, first, landmark_columns));
+        nets.real_embedding_std.narrow(0, first, landmark_columns)
+            .copy_(nets.embedding_std.narrow(0, first, landmark_columns));
+      }
     }
 
-    TrainingTensors d;
     d.synthetic_e = nets.Standardize(se);
+    if (!options.landmark_input_noise_iod.empty()) {
+      // In standardised units: the landmark columns' deviations are the synthetic ones on
+      // both domains.
+      const torch::Tensor sd = nets.embedding_std.narrow(0, dim - kLandmarkDim, kLandmarkDim);
+      d.synthetic_input_noise =
+          LandmarkNoise(synthetic_m, options.landmark_input_noise_iod, 1.0).div(sd);
+      if (options.real_landmark_input_noise_scale > 0 && !real.empty()) {
+        d.real_input_noise = LandmarkNoise(real_m, options.landmark_input_noise_iod,
+                                           options.real_landmark_input_noise_scale)
+                                 .div(sd);
+      }
+    }
     LabelTensors(synthetic, options, &d.pose, &d.jaw, &d.expression, &clamped_poses);
-    std::vector<const NormalizedLandmarks*> m;
-    for (const SyntheticExample& s : synthetic) m.push_back(&s.landmarks);
-    d.synthetic_m = LandmarkTensor(m);
-    m.clear();
-    for (const RealExample& r : real) m.push_back(&r.landmarks);
-    d.real_m = LandmarkTensor(m);
     // Pseudo-labels (unlabelled rows: zeros, masked out).
     std::vector<SyntheticExample> real_labels(real.size());
     d.real_labelled = torch::zeros({static_cast<int64_t>(real.size())});
@@ -273,21 +318,50 @@ absl::StatusOr<std::string> Regressor::ToBytes() const {
   return bytes;
 }
 
-int Regressor::embedding_dim() const { return impl_->nets->embedding_dim; }
+int Regressor::embedding_dim() const {
+  return impl_->nets->input_dim - impl_->nets->LandmarkColumns();
+}
+bool Regressor::reads_landmarks() const { return impl_->nets->options.landmark_inputs; }
 const RegressorOptions& Regressor::options() const { return impl_->nets->options; }
 const TrainingReport& Regressor::report() const { return impl_->report; }
 
 absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& embeddings,
                                                            Domain domain) const {
+  return Predict(embeddings, {}, domain);
+}
+
+absl::StatusOr<std::vector<Prediction>> Regressor::Predict(
+    const Embeddings& embeddings, const std::vector<NormalizedLandmarks>& landmarks,
+    Domain domain) const {
   Networks& nets = *impl_->nets;
-  if (embeddings.cols() != nets.embedding_dim) {
+  if (embeddings.cols() != embedding_dim()) {
     return absl::InvalidArgumentError(absl::StrCat("embeddings have ", embeddings.cols(),
                                                    " columns, the regressor's embedding_dim is ",
-                                                   nets.embedding_dim));
+                                                   embedding_dim()));
   }
   if (!embeddings.allFinite()) {
     return absl::InvalidArgumentError("embeddings contain NaN or infinite values");
   }
+  // The MLPs' input rows: the embeddings, then the landmarks when the regressor reads them.
+  Embeddings with_landmarks;
+  if (reads_landmarks()) {
+    if (landmarks.size() != static_cast<size_t>(embeddings.rows())) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "this regressor reads each frame's landmarks (RegressorOptions::landmark_inputs): ",
+          landmarks.size(), " landmark sets for ", embeddings.rows(), " embeddings"));
+    }
+    with_landmarks.resize(embeddings.rows(), nets.input_dim);
+    with_landmarks.leftCols(embeddings.cols()) = embeddings;
+    for (size_t i = 0; i < landmarks.size(); ++i) {
+      if (!landmarks[i].allFinite()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("landmarks[", i, "] contains NaN or infinite values"));
+      }
+      with_landmarks.row(i).tail(kLandmarkDim) =
+          Eigen::Map<const Eigen::RowVectorXf>(landmarks[i].data(), kLandmarkDim);
+    }
+  }
+  const Embeddings& input = reads_landmarks() ? with_landmarks : embeddings;
   std::vector<Prediction> out(static_cast<size_t>(embeddings.rows()));
   const RegressorOptions& o = nets.options;
   RETURN_IF_ERROR(TorchCall("regressor inference", [&] {
@@ -295,11 +369,11 @@ absl::StatusOr<std::vector<Prediction>> Regressor::Predict(const Embeddings& emb
     // No autograd bookkeeping at all (cheaper than NoGradGuard per op); the modules are only
     // read, so concurrent calls share them safely.
     c10::InferenceMode inference;
-    const int64_t rows = embeddings.rows(), dim = embeddings.cols();
+    const int64_t rows = input.rows(), dim = input.cols();
     for (int64_t b = 0; b < rows; b += kPredictChunk) {
       const int64_t n = std::min(kPredictChunk, rows - b);
       const torch::Tensor e = nets.Standardize(
-          torch::from_blob(const_cast<float*>(embeddings.data() + b * dim), {n, dim},
+          torch::from_blob(const_cast<float*>(input.data() + b * dim), {n, dim},
                            torch::kFloat),
           domain == Domain::kReal);
       const torch::Tensor p = nets.Pose(e);

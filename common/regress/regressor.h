@@ -71,6 +71,26 @@ struct RegressorOptions {
   // >= 2 real examples (else the synthetic statistics serve both). Off: METHOD.md §9 has
   // one embedding space.
   bool standardize_real_separately = false;
+  // Each MLP input row is the embedding followed by the frame's 68 normalised landmarks
+  // (136 columns: x0, y0, x1, ...): SyntheticExample::landmarks on synthetic rows, the
+  // detector's RealExample::landmarks on real rows, and the detector's landmarks passed to
+  // Predict. The landmark columns keep the synthetic set's statistics on real rows even with
+  // standardize_real_separately (the clip's own mean would subtract its average expression).
+  // Off: METHOD.md §9, whose regressor reads the embedding alone.
+  bool landmark_inputs = false;
+  // With landmark_inputs: the detector's error per landmark (RMS Euclidean distance, as a
+  // fraction of the inter-ocular distance; 68 entries, e.g. fit::MarkerCalibration::noise_iod),
+  // added as fresh Gaussian noise to the synthetic rows' landmark columns in each batch of
+  // stages 1 and 3, so P, J and W trust each landmark as far as the real rows' detector
+  // landmarks deserve. Empty: the synthetic rows keep their exact landmarks. Training only
+  // (not stored with the model).
+  std::vector<double> landmark_input_noise_iod;
+  // Stage 3 adds this many times that noise to the real rows' landmark columns too (their
+  // labels unchanged), so that the detector's frame-to-frame noise is not read as motion:
+  // pseudo-labels from a landmark fit follow that noise, and fitting them alone teaches the
+  // MLPs to follow it as well. 0, or without landmark_input_noise_iod: the real rows keep
+  // their landmarks.
+  double real_landmark_input_noise_scale = 0;
   uint64_t seed = 1;
   int num_threads = 0;  // torch intra-op threads; 0 = all cores
   absl::Status Validate() const;
@@ -138,13 +158,23 @@ class Regressor {
   ~Regressor();
 
   absl::StatusOr<std::string> ToBytes() const;
+  // Columns of the embeddings Train and Predict take (without the landmark columns of
+  // RegressorOptions::landmark_inputs, which the regressor appends itself).
   int embedding_dim() const;
+  // options().landmark_inputs: Predict needs the frames' landmarks.
+  bool reads_landmarks() const;
   const RegressorOptions& options() const;
   const TrainingReport& report() const;  // zeros for a loaded model
 
   // Which set's statistics standardise the rows (RegressorOptions::standardize_real_separately).
   enum class Domain { kReal, kSynthetic };
-  // One prediction per row; INVALID_ARGUMENT on a wrong column count. Thread-safe.
+  // One prediction per row; INVALID_ARGUMENT on a wrong column count, or, when the regressor
+  // reads_landmarks(), unless landmarks has one entry per row (otherwise landmarks is
+  // unused and may be empty). Landmarks as RealExample::landmarks. Thread-safe.
+  absl::StatusOr<std::vector<Prediction>> Predict(
+      const Embeddings& embeddings, const std::vector<NormalizedLandmarks>& landmarks,
+      Domain domain = Domain::kReal) const;
+  // For a regressor that does not read landmarks.
   absl::StatusOr<std::vector<Prediction>> Predict(const Embeddings& embeddings,
                                                   Domain domain = Domain::kReal) const;
 

@@ -673,6 +673,229 @@ TEST(RegressorOutputMarginTest, RestWeightsReachZeroWithoutLosingActiveOnes) {
   for (size_t i = 0; i < pb.size(); ++i) EXPECT_EQ(pb[i].weights, pl[i].weights);
 }
 
+std::vector<NormalizedLandmarks> LandmarksOf(const std::vector<SyntheticExample>& s) {
+  std::vector<NormalizedLandmarks> m;
+  for (const SyntheticExample& e : s) m.push_back(e.landmarks);
+  return m;
+}
+
+// RegressorOptions::landmark_inputs on a toy whose embedding is mostly noise (sigma 0.5 on
+// tanh features): the landmarks carry the pose and most of the expression, and reading them
+// must pay where the embedding alone cannot.
+TEST(RegressorLandmarkInputTest, LandmarksHelpWhereTheEmbeddingIsNoisy) {
+  toy::ToyProblem problem(128, /*noise=*/0.5);
+  Embeddings syn_e, test_e;
+  std::vector<SyntheticExample> syn, test;
+  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
+  problem.Draw(300, toy::Sampling(), &test_e, &test);
+  RegressorOptions plain = SmallOptions(), with = SmallOptions();
+  plain.stage3_steps = with.stage3_steps = 0;
+  with.landmark_inputs = true;
+  auto a = Regressor::Train(syn_e, syn, Embeddings(), {}, plain);
+  auto b = Regressor::Train(syn_e, syn, Embeddings(), {}, with);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_FALSE((*a)->reads_landmarks());
+  EXPECT_TRUE((*b)->reads_landmarks());
+  EXPECT_EQ((*b)->embedding_dim(), 128);  // the landmark columns are the regressor's own
+  const Metrics ma = Evaluate(*(*a)->Predict(test_e), test);
+  absl::StatusOr<std::vector<Prediction>> pb = (*b)->Predict(test_e, LandmarksOf(test));
+  ASSERT_TRUE(pb.ok()) << pb.status();
+  const Metrics mb = Evaluate(*pb, test);
+  std::cout << "noisy embedding alone: " << ma << "\nwith landmark inputs: " << mb << "\n";
+  // Measured: pose 5.51 -> 1.27 deg, jaw 0.073 -> 0.034, weight RMSE 0.167 -> 0.091.
+  EXPECT_LT(mb.pose_mae_deg, 0.7 * ma.pose_mae_deg);
+  EXPECT_LT(mb.jaw_mae, 0.8 * ma.jaw_mae);
+  EXPECT_LT(mb.weight_rmse, ma.weight_rmse);
+
+  // Stored with the model: a round trip reads the landmarks and predicts bit for bit.
+  absl::StatusOr<std::string> bytes = (*b)->ToBytes();
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  absl::StatusOr<std::unique_ptr<Regressor>> loaded = Regressor::FromBytes(*bytes, 1);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_TRUE((*loaded)->reads_landmarks());
+  EXPECT_EQ((*loaded)->embedding_dim(), 128);
+  absl::StatusOr<std::vector<Prediction>> pl = (*loaded)->Predict(test_e, LandmarksOf(test));
+  ASSERT_TRUE(pl.ok()) << pl.status();
+  for (size_t i = 0; i < pl->size(); ++i) EXPECT_EQ((*pb)[i].weights, (*pl)[i].weights);
+
+  // Without one landmark set per row, or with a bad one: INVALID_ARGUMENT, nothing guessed.
+  absl::StatusOr<std::vector<Prediction>> none = (*b)->Predict(test_e);
+  EXPECT_EQ(none.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(none.status().message(), HasSubstr("0 landmark sets for 300 embeddings"));
+  std::vector<NormalizedLandmarks> bad = LandmarksOf(test);
+  bad[7](3, 1) = std::nanf("");
+  EXPECT_EQ((*b)->Predict(test_e, bad).status().code(), absl::StatusCode::kInvalidArgument);
+  // A regressor that does not read landmarks ignores them.
+  absl::StatusOr<std::vector<Prediction>> ignored = (*a)->Predict(test_e, LandmarksOf(test));
+  ASSERT_TRUE(ignored.ok()) << ignored.status();
+  EXPECT_EQ((*ignored)[0].weights, (*(*a)->Predict(test_e))[0].weights);
+}
+
+// With standardize_real_separately the real embedding columns lose the clip's mean, which
+// is its average expression; the landmark columns keep the synthetic statistics, so a clip
+// whose jaw is open throughout is still read open. Real frames and test frames come from the
+// same open-jaw sampling; the real embeddings are offset (a domain gap the clip's own
+// statistics undo).
+TEST(RegressorLandmarkInputTest, AClipsAverageExpressionSurvivesItsOwnStatistics) {
+  toy::ToyProblem problem(128, /*noise=*/0.3);
+  Embeddings syn_e, real_e, test_e;
+  std::vector<SyntheticExample> syn, real_truth, test;
+  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
+  toy::Sampling open;
+  open.max_abs_yaw_deg = 20;
+  problem.Draw(400, open, &real_e, &real_truth);
+  problem.Draw(200, open, &test_e, &test);
+  const int jaw_open = JawControls()[3];
+  const auto open_jaw = [&](std::vector<SyntheticExample>* v, Embeddings* e) {
+    for (size_t i = 0; i < v->size(); ++i) {
+      SyntheticExample& x = (*v)[i];
+      x.weights[jaw_open] = 0.6f + 0.4f * x.weights[jaw_open];
+      x.landmarks = problem.Landmarks(x);
+      e->row(i) = problem.Embed(x).array() + 0.7f;
+    }
+  };
+  open_jaw(&real_truth, &real_e);
+  open_jaw(&test, &test_e);
+  RegressorOptions o = SmallOptions();
+  o.standardize_real_separately = true;
+  o.stage3_steps = 300;
+  const auto jaw_open_mae = [&](bool landmark_inputs) {
+    o.landmark_inputs = landmark_inputs;
+    auto model = Regressor::Train(syn_e, syn, real_e, AsReal(real_truth), o);
+    EXPECT_TRUE(model.ok()) << model.status();
+    if (!model.ok()) return 1.0;
+    absl::StatusOr<std::vector<Prediction>> p = (*model)->Predict(test_e, LandmarksOf(test));
+    EXPECT_TRUE(p.ok()) << p.status();
+    double mae = 0;
+    for (size_t i = 0; i < test.size(); ++i) {
+      mae += std::abs((*p)[i].weights[jaw_open] - test[i].weights[jaw_open]) / test.size();
+    }
+    return mae;
+  };
+  const double without = jaw_open_mae(false), with = jaw_open_mae(true);
+  std::cout << "open-jaw clip, its own statistics: jawOpen MAE embedding alone " << without
+            << ", with landmark inputs " << with << "\n";
+  // Measured: 0.315 from the embedding alone, 0.075 with the landmarks; 0.126 when the
+  // landmark columns too were standardised by the clip's own statistics.
+  EXPECT_LT(with, 0.5 * without);
+  EXPECT_LT(with, 0.1);
+}
+
+// A toy whose frames' landmarks come from a noisy detector (the mouth and jaw line noisier,
+// as dlib's) and whose embedding is informative, with a still face: one test frame's
+// embedding with 100 fresh detections of its landmarks.
+class NoisyDetectorToy : public ::testing::Test {
+ protected:
+  static constexpr int kStill = 100;
+
+  void SetUp() override {
+    problem_.Draw(1500, toy::Sampling(), &syn_e_, &syn_);
+    problem_.Draw(300, toy::Sampling(), &test_e_, &test_);
+    noise_iod_.assign(kNumLandmarks, 0.06);
+    for (int k = 0; k < 17; ++k) noise_iod_[k] = 0.16;  // jaw line
+    for (int k = 48; k < 68; ++k) noise_iod_[k] = 0.1;  // mouth
+    for (const SyntheticExample& t : test_) detected_.push_back(Detect(t.landmarks));
+    still_e_ = test_e_.row(0).replicate(kStill, 1);
+    for (int i = 0; i < kStill; ++i) still_.push_back(Detect(test_[0].landmarks));
+    exact_ = SmallOptions();
+    exact_.stage3_steps = 0;
+    exact_.landmark_inputs = true;
+  }
+
+  NormalizedLandmarks Detect(NormalizedLandmarks m) {
+    const float iod = (m.row(36) - m.row(45)).norm();
+    for (int k = 0; k < kNumLandmarks; ++k) {
+      for (int c = 0; c < 2; ++c) m(k, c) += g_(rng_) * noise_iod_[k] * iod / std::sqrt(2.f);
+    }
+    return m;
+  }
+
+  // RMS deviation of the 52 weights from their mean over the still face's frames.
+  double StillSpread(const Regressor& model) {
+    const std::vector<Prediction> p = *model.Predict(still_e_, still_);
+    Eigen::VectorXf mean = Eigen::VectorXf::Zero(kNumControls);
+    for (const Prediction& x : p) mean += x.weights / kStill;
+    double spread = 0;
+    for (const Prediction& x : p) spread += (x.weights - mean).squaredNorm();
+    return std::sqrt(spread / (kStill * kNumControls));
+  }
+
+  toy::ToyProblem problem_{128, /*noise=*/0.1};
+  std::mt19937 rng_{11};
+  std::normal_distribution<float> g_{0, 1};
+  Embeddings syn_e_, test_e_, still_e_;
+  std::vector<SyntheticExample> syn_, test_;
+  std::vector<double> noise_iod_;
+  std::vector<NormalizedLandmarks> detected_, still_;
+  RegressorOptions exact_;
+};
+
+// landmark_input_noise_iod: trained on exact synthetic landmarks the MLPs pass the
+// detector's noise on to the weights (jitter on a still face); trained with that noise they
+// lean on the embedding where a landmark is unreliable.
+TEST_F(NoisyDetectorToy, TrainingWithTheDetectorsNoiseDampsItsJitter) {
+  RegressorOptions noisy = exact_;
+  noisy.landmark_input_noise_iod = noise_iod_;
+  auto a = Regressor::Train(syn_e_, syn_, Embeddings(), {}, exact_);
+  auto b = Regressor::Train(syn_e_, syn_, Embeddings(), {}, noisy);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  const Metrics ma = Evaluate(*(*a)->Predict(test_e_, detected_), test_);
+  const Metrics mb = Evaluate(*(*b)->Predict(test_e_, detected_), test_);
+  const double sa = StillSpread(**a), sb = StillSpread(**b);
+  std::cout << "trained on exact landmarks: still-face spread " << sa << "; noisy test "
+            << "landmarks: " << ma << "\ntrained with the detector's noise: still-face spread "
+            << sb << "; " << mb << "\n";
+  // Measured: spread 0.036 -> 0.019; on the noisy test frames jaw MAE 0.0311 -> 0.0302,
+  // weight RMSE 0.0797 -> 0.0777 (exact test landmarks: 0.0273 / 0.0738).
+  EXPECT_LT(sb, 0.8 * sa);
+  EXPECT_LT(mb.jaw_mae, 1.05 * ma.jaw_mae);
+  EXPECT_LT(mb.weight_rmse, 1.05 * ma.weight_rmse);
+}
+
+// real_landmark_input_noise_scale: real frames whose pseudo-labels follow their detections'
+// noise (a landmark fit's answers do: here truth plus a fixed linear map of the detection
+// error). Stage 3 fitting them teaches the MLPs to follow that noise; fresh noise on the real
+// rows' landmark inputs, labels unchanged, teaches them not to.
+TEST_F(NoisyDetectorToy, NoiseOnTheRealRowsKeepsStage3FromLearningTheFitsJitter) {
+  Embeddings real_e;
+  std::vector<SyntheticExample> real_truth;
+  problem_.Draw(300, toy::Sampling(), &real_e, &real_truth);
+  Eigen::MatrixXf fit_response(kNumControls, 2 * kNumLandmarks);
+  for (int r = 0; r < fit_response.rows(); ++r) {
+    for (int c = 0; c < fit_response.cols(); ++c) fit_response(r, c) = 2.f * g_(rng_);
+  }
+  std::vector<RealExample> real(real_truth.size());
+  for (size_t i = 0; i < real.size(); ++i) {
+    const SyntheticExample& t = real_truth[i];
+    real[i].landmarks = Detect(t.landmarks);
+    const NormalizedLandmarks error = real[i].landmarks - t.landmarks;
+    const Eigen::Map<const Eigen::VectorXf> e(error.data(), 2 * kNumLandmarks);
+    real[i].labelled = true;
+    real[i].pitch_deg = t.pitch_deg;
+    real[i].yaw_deg = t.yaw_deg;
+    real[i].roll_deg = t.roll_deg;
+    real[i].weights = (t.weights + fit_response * e).cwiseMax(0.f).cwiseMin(1.f);
+  }
+  RegressorOptions o = exact_;
+  o.landmark_input_noise_iod = noise_iod_;
+  o.stage3_steps = 600;
+  o.real_label_weight = 50;
+  // Spread after training at a real-row noise scale.
+  const auto spread = [&](double real_scale) {
+    o.real_landmark_input_noise_scale = real_scale;
+    auto model = Regressor::Train(syn_e_, syn_, real_e, real, o);
+    EXPECT_TRUE(model.ok()) << model.status();
+    return model.ok() ? StillSpread(**model) : 0.0;
+  };
+  const double kept = spread(0), noised = spread(2);
+  std::cout << "stage 3 on labels that follow the detector's noise: still-face spread " << kept
+            << " with the real rows' landmarks as detected, " << noised << " with noise\n";
+  // Measured: 0.0389 -> 0.0271 at scale 2 (0.0341 at scale 1; 0.0187 with no real frames).
+  EXPECT_LT(noised, 0.8 * kept);
+}
+
 TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
   EXPECT_TRUE(RegressorOptions().Validate().ok());
   struct Case {
@@ -696,6 +919,21 @@ TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
       {[](RegressorOptions& o) { o.weight_output_margin = 0.6; },
        "weight_output_margin = 0.6 must be in [0, 0.5]"},
       {[](RegressorOptions& o) { o.weight_output_margin = -0.1; }, "weight_output_margin = -0.1"},
+      {[](RegressorOptions& o) { o.real_landmark_input_noise_scale = -1; },
+       "real_landmark_input_noise_scale = -1 must be >= 0"},
+      {[](RegressorOptions& o) { o.landmark_input_noise_iod.assign(68, 0.01); },
+       "landmark_input_noise_iod needs landmark_inputs"},
+      {[](RegressorOptions& o) {
+         o.landmark_inputs = true;
+         o.landmark_input_noise_iod.assign(67, 0.01);
+       },
+       "landmark_input_noise_iod has 67 entries, expected 68"},
+      {[](RegressorOptions& o) {
+         o.landmark_inputs = true;
+         o.landmark_input_noise_iod.assign(68, 0.01);
+         o.landmark_input_noise_iod[5] = -1;
+       },
+       "landmark_input_noise_iod[5] = -1 must be in [0, 1]"},
   };
   for (const Case& c : cases) {
     RegressorOptions o;

@@ -112,10 +112,23 @@ class Runner {
                           torch::TensorOptions().dtype(torch::kLong));
   }
 
+  // Rows i of e; with a noise tensor (TrainingTensors::synthetic_input_noise), fresh noise
+  // of its deviations on the landmark columns.
+  torch::Tensor Rows(const torch::Tensor& e, const torch::Tensor& noise, const torch::Tensor& i) {
+    torch::Tensor rows = e.index_select(0, i);
+    if (noise.defined()) {
+      const torch::Tensor sd = noise.index_select(0, i);
+      rows.narrow(1, rows.size(1) - kLandmarkDim, kLandmarkDim)
+          .add_(torch::randn(sd.sizes(), gen_, sd.options()) * sd);
+    }
+    return rows;
+  }
+
   // L_P, L_J, L_W of the synthetic rows i.
   Supervised SupervisedBatch(const torch::Tensor& i) {
-    return SupervisedLosses(nets_, d_.synthetic_e.index_select(0, i), d_.pose.index_select(0, i),
-                            d_.jaw.index_select(0, i), d_.expression.index_select(0, i));
+    return SupervisedLosses(nets_, Rows(d_.synthetic_e, d_.synthetic_input_noise, i),
+                            d_.pose.index_select(0, i), d_.jaw.index_select(0, i),
+                            d_.expression.index_select(0, i));
   }
 
   // Cancellation and progress before each step.
@@ -218,7 +231,7 @@ class Runner {
       torch::Tensor loss = sup.pose + sup.jaw + sup.expression + hs;
       if (has_real) {
         const torch::Tensor k = Sample(d_.real_e.size(0));
-        const torch::Tensor e = d_.real_e.index_select(0, k);
+        const torch::Tensor e = Rows(d_.real_e, d_.real_input_noise, k);
         const torch::Tensor p = nets_.Pose(e);
         const torch::Tensor j = nets_.Jaw(e, p);
         const torch::Tensor w = nets_.Expression(e, p, j);

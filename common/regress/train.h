@@ -19,6 +19,11 @@ struct TrainingTensors {
   torch::Tensor jaw;            // [N, 4]   (JawControls() order)
   torch::Tensor expression;     // [N, 48]  (ExpressionControls() order)
   torch::Tensor synthetic_m;    // [N, 136]
+  // [N, 136]: the per-axis deviation of the noise added to the synthetic rows' landmark
+  // columns (the last 136 of synthetic_e) in stages 1 and 3, in standardised units;
+  // undefined: none (RegressorOptions::landmark_input_noise_iod).
+  torch::Tensor synthetic_input_noise;
+  torch::Tensor real_input_noise;  // the same for real_e in stage 3 ([M, 136]; may be undefined)
   torch::Tensor real_e;         // [M, D], standardised; M may be 0
   torch::Tensor real_m;         // [M, 136]
   // Pseudo-labels of the real rows, as pose / jaw / expression; real_labelled [M] is 1 where
