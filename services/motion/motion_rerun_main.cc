@@ -12,7 +12,8 @@
 //                [--stage1_steps=N] [--stage2_steps=N] [--real_landmark_weight=W]
 //                [--real_label_weight=W [--real_label_max_rms_iod=R]]
 //                [--regressor_reads_input_latent] [--standardize_real_separately]
-//                [--weight_output_margin=M] [--regressor_seed=S]
+//                [--weight_output_margin=M] [--regressor_seed=S] [--landmark_inputs=B]
+//                [--landmark_input_noise=S] [--real_landmark_input_noise_scale=S]
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
@@ -69,6 +70,15 @@ ABSL_FLAG(int64_t, regressor_seed, -1,
           "override RegressorOptions::seed (the MLPs' initialisation and batches)");
 ABSL_FLAG(double, weight_output_margin, -1,
           "override RegressorOptions::weight_output_margin (0 = METHOD.md's plain sigmoid)");
+ABSL_FLAG(bool, landmark_inputs, avatar::MotionStageOptions{}.regressor.landmark_inputs,
+          "the regressor's MLPs read the frame's landmarks besides the embedding "
+          "(RegressorOptions::landmark_inputs)");
+ABSL_FLAG(double, landmark_input_noise, -1,
+          "override MotionStageOptions::regressor_landmark_input_noise (x the calibrated "
+          "detector error on the synthetic rows' landmark inputs; 0 = exact)");
+ABSL_FLAG(double, real_landmark_input_noise_scale, -1,
+          "override RegressorOptions::real_landmark_input_noise_scale (stage 3's noise on the "
+          "real rows' landmark inputs, x the synthetic rows')");
 ABSL_FLAG(double, real_label_max_rms_iod, -1,
           "override the fit RMS / IOD above which a real frame gets no pseudo-label");
 ABSL_FLAG(double, landmark_delta, -1, "override the hinge's delta (normalised crop units)");
@@ -218,6 +228,13 @@ absl::Status Run() {
   }
   if (absl::GetFlag(FLAGS_weight_output_margin) >= 0) {
     ro.weight_output_margin = absl::GetFlag(FLAGS_weight_output_margin);
+  }
+  ro.landmark_inputs = absl::GetFlag(FLAGS_landmark_inputs);
+  if (absl::GetFlag(FLAGS_real_landmark_input_noise_scale) >= 0) {
+    ro.real_landmark_input_noise_scale = absl::GetFlag(FLAGS_real_landmark_input_noise_scale);
+  }
+  if (absl::GetFlag(FLAGS_landmark_input_noise) >= 0) {
+    options.regressor_landmark_input_noise = absl::GetFlag(FLAGS_landmark_input_noise);
   }
   if (absl::GetFlag(FLAGS_real_label_max_rms_iod) >= 0) {
     options.real_label_max_rms_iod = absl::GetFlag(FLAGS_real_label_max_rms_iod);

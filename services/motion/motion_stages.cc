@@ -285,7 +285,16 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     const auto t0 = std::chrono::steady_clock::now();
     ASSIGN_OR_RETURN(regress::Embeddings e,
                      SegmentationEmbeddings(*seg_model, batch, kBatch, kind, streams));
-    ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e));
+    // The detector's landmarks in each crop, read when the regressor was trained on them
+    // (RegressorOptions::landmark_inputs; the regress stage's real rows have the same).
+    std::vector<regress::NormalizedLandmarks> landmarks;
+    if (regressor->reads_landmarks()) {
+      for (size_t k = i; k < end; ++k) {
+        const AnalysedFrame& f = frames.frames[k];
+        landmarks.push_back(CropLandmarks(f.landmarks, f.image_from_crop, crops[k].cols));
+      }
+    }
+    ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e, landmarks));
     chain_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     predictions.insert(predictions.end(), p.begin(), p.end());
     ctx.Report(0.1 + 0.85 * end / crops.size(),
@@ -327,6 +336,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"chain_batch", kBatch},
                      {"chain_streams", streams},
                      {"chain_precision", seg_model->is_int8() ? "int8" : "float"},
+                     {"regressor_reads_landmarks", regressor->reads_landmarks()},
                      {"model_resolution", res},
                      {"marker_calibration", {{"applied", !calibration.IsZero()}}}});
 }

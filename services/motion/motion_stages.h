@@ -92,6 +92,17 @@ struct MotionStageOptions {
     // 1 and 2, jawOpen MAE 0.066 -> 0.058 and 0.079 -> 0.068, the 52-weight RMSE lower in all
     // four runs (docs/PERFORMANCE.md, session 20).
     o.weight_output_margin = 0.1;
+    // P, J and W read the detector's landmarks in the aligned crop besides the embedding
+    // (the rig's calibrated landmarks on synthetic rows), when the head has a marker
+    // calibration (the regress stage turns it off for the template head). Stage 3 puts twice
+    // the synthetic rows' noise (regressor_landmark_input_noise below) on the real rows'
+    // landmarks, so that the landmark solver's pseudo-labels, which follow the detector's
+    // frame-to-frame noise, do not teach the MLPs to follow it. On two avatar clips, seeds 1
+    // and 2, jawOpen MAE 0.054-0.062 / 0.066-0.069 -> 0.044-0.052 / 0.051-0.056; still-face
+    // weight jitter 0.008 -> 0.009 (0.028 with exact landmarks) (docs/PERFORMANCE.md,
+    // session 21).
+    o.landmark_inputs = true;
+    o.real_landmark_input_noise_scale = 2;
     return o;
   }();
   // The stage-3 real hinge weight instead, when the synthetic landmark labels are calibrated
@@ -100,6 +111,12 @@ struct MotionStageOptions {
   // held-out landmark error of 1, 3, 10, 20, 50 and 200x on an avatar's synthetic clip
   // (docs/PERFORMANCE.md, "calibrated labels").
   double calibrated_real_landmark_weight = 1.0;
+  // With regressor.landmark_inputs and a marker calibration that measured the detector's
+  // error per landmark: the synthetic rows' landmark inputs get Gaussian noise of this many
+  // times that error in training (RegressorOptions::landmark_input_noise_iod). 0: exact.
+  // 1 against 0: held-out landmark error lower in 3 of 4 runs, jawOpen within the seeds'
+  // spread (docs/PERFORMANCE.md, session 21).
+  double regressor_landmark_input_noise = 1;
   // The regressor reads [E(D_S(E(I))), E(I)] instead of METHOD.md §9's E(D_S(E(I))) alone
   // (the chain computes E(I) anyway; the solve reads the kind off the trained regressor).
   // The swap's embedding hardly carries the jaw (R² 0.25 on synthetic samples, the single

@@ -23,6 +23,7 @@
 #include "common/deepfake/trainer.h"
 #include "common/regress/regressor.h"
 #include "common/util/torch_cpu_cache.h"
+#include "services/motion/motion_stages.h"
 #include "services/motion/regress_data.h"
 
 namespace avatar {
@@ -80,6 +81,7 @@ const regress::Regressor& Regressor(int dim) {
       s.landmarks.setConstant(0.5f);
     }
     regress::RegressorOptions o;
+    o.landmark_inputs = MotionStageOptions{}.regressor.landmark_inputs;  // as the solve stage
     o.stage1_steps = o.stage2_steps = 1;
     o.stage3_steps = 0;
     o.num_threads = 1;
@@ -106,10 +108,14 @@ void BM_Chain(benchmark::State& state) {
   const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwap ? 1 : 2);
   const regress::Regressor& regressor = Regressor(dim);
   const std::vector<cv::Mat> crops = RandomCrops(batch * streams, res);
+  regress::NormalizedLandmarks centre;
+  centre.setConstant(0.5f);
+  const std::vector<regress::NormalizedLandmarks> landmarks(
+      regressor.reads_landmarks() ? crops.size() : 0, centre);
   for (auto _ : state) {
     auto e = SegmentationEmbeddings(model, crops, batch, kind, streams);
     if (!e.ok()) state.SkipWithError("embedding failed");
-    auto p = regressor.Predict(*e);
+    auto p = regressor.Predict(*e, landmarks);
     if (!p.ok()) state.SkipWithError("predict failed");
     benchmark::DoNotOptimize(p->data());
   }

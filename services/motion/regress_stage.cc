@@ -2,6 +2,7 @@
 // random segmentation set and of the clip's usable frames (every regress_holdout_every-th
 // frame kept out, for the held-out landmark evaluation of the solve stage), then the three
 // training stages of the regressor. Output: regress/regressor.pt + report.json.
+#include <algorithm>
 #include <chrono>
 #include <memory>
 #include <optional>
@@ -177,6 +178,24 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
     ro.real_landmark_weight = options.calibrated_real_landmark_weight;
     RETURN_IF_ERROR(ro.Validate());
   }
+  // The landmark inputs need the synthetic rows' landmarks in the detector's definition, with
+  // its error measured: an avatar's marker calibration. Without one (the template head) the
+  // regressor reads the embedding alone, as everything before session 21 was measured.
+  const bool noise_known =
+      std::any_of(calibration->noise_iod.begin(), calibration->noise_iod.end(),
+                  [](double v) { return v > 0; });
+  std::string landmark_inputs_off;
+  if (ro.landmark_inputs && !noise_known) {
+    ro.landmark_inputs = false;
+    landmark_inputs_off = "no marker calibration with the detector's error (the template head)";
+  }
+  if (ro.landmark_inputs && options.regressor_landmark_input_noise > 0) {
+    for (double v : calibration->noise_iod) {
+      ro.landmark_input_noise_iod.push_back(
+          std::min(1.0, options.regressor_landmark_input_noise * v));
+    }
+    RETURN_IF_ERROR(ro.Validate());
+  }
   std::vector<cv::Mat> synth_crops;
   std::vector<regress::SyntheticExample> synth;
   for (AlignedSynthetic& a : aligned) {
@@ -253,8 +272,11 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   }
   // Its fit on the synthetic training samples: what it reads where the swap is perfect.
   ctx.Report(0.99, "scoring the synthetic fit");
+  std::vector<regress::NormalizedLandmarks> synth_landmarks;
+  for (const regress::SyntheticExample& s : synth) synth_landmarks.push_back(s.landmarks);
   ASSIGN_OR_RETURN(std::vector<regress::Prediction> synth_pred,
-                   regressor->Predict(synth_e, regress::Regressor::Domain::kSynthetic));
+                   regressor->Predict(synth_e, synth_landmarks,
+                                      regress::Regressor::Domain::kSynthetic));
   ASSIGN_OR_RETURN(regress::LabelErrors fit, regress::CompareToLabels(synth_pred, synth));
   const regress::TrainingReport& r = regressor->report();
   const double seconds =
@@ -267,6 +289,13 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
        {"real_frames_pseudo_labelled", labelled},
        {"real_label_weight", ro.real_label_weight},
        {"embedding", options.regressor_reads_input_latent ? "[E(D_S(E(I))), E(I)]" : "E(D_S(E(I)))"},
+       {"landmark_inputs", ro.landmark_inputs},
+       {"landmark_inputs_off", landmark_inputs_off},
+       {"landmark_input_noise", ro.landmark_input_noise_iod.empty()
+                                    ? 0.0
+                                    : options.regressor_landmark_input_noise},
+       {"real_landmark_input_noise_scale",
+        ro.landmark_input_noise_iod.empty() ? 0.0 : ro.real_landmark_input_noise_scale},
        {"chain_precision", model->is_int8() ? "int8" : "float"},
        {"real_standardization", r.real_standardized_separately ? "real frames' own" : "synthetic"},
        {"real_frames_held_out", held_out},

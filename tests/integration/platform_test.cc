@@ -155,6 +155,11 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
       client->Download(rtrack->job_id(), "solve/report.json", out.path() + "/rs.json").ok());
   auto rsolve = nlohmann::json::parse(ReadFileOrDie(out.path() + "/rs.json"));
   EXPECT_TRUE(rsolve["marker_calibration"]["applied"].get<bool>()) << rsolve.dump();
+  // With the calibration's error per landmark, P, J and W read the detector's landmarks too,
+  // trained with that error as noise on their landmark inputs, and the solve passes them.
+  EXPECT_EQ(rreport["landmark_inputs"], true) << rreport.dump();
+  EXPECT_GT(rreport["landmark_input_noise"].get<double>(), 0) << rreport.dump();
+  EXPECT_EQ(rsolve["regressor_reads_landmarks"], true) << rsolve.dump();
   EXPECT_GT(rsolve["frames_with_face"].get<int>(), 0);
 }
 
@@ -418,6 +423,11 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   // Service defaults: the input latent too, the real rows standardised by their own statistics.
   EXPECT_EQ(regress["embedding"], "[E(D_S(E(I))), E(I)]");
   EXPECT_EQ(regress["real_standardization"], "real frames' own");
+  // The template head has no marker calibration, so the regressor reads the embedding alone.
+  EXPECT_EQ(regress["landmark_inputs"], false);
+  EXPECT_NE(regress["landmark_inputs_off"].get<std::string>().find("template head"),
+            std::string::npos)
+      << regress.dump();
   // The int8 chain asked for: trained on and run with the same calibration.
   EXPECT_EQ(regress["chain_precision"], "int8");
   // Its fit on its own synthetic samples, in the evaluation's terms (finite, in range).
@@ -434,6 +444,7 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   EXPECT_EQ(report["frames_with_face"], 15);
   EXPECT_GT(report["regressor_chain_frames_per_s"].get<double>(), 0);
   EXPECT_EQ(report["chain_precision"], "int8");
+  EXPECT_EQ(report["regressor_reads_landmarks"], false);
   EXPECT_EQ(report["temporal_smoothing_frames"], 2.0);
   EXPECT_EQ(report["landmark_rms_iod_frames"], 15);  // every solve placed in front of the camera
   EXPECT_EQ(report["held_out_frames"], regress["real_frames_held_out"]);
