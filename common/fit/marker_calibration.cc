@@ -32,13 +32,15 @@ bool MarkerCalibration::IsZero() const {
   return true;
 }
 
+bool MarkerCalibration::HasNoiseModel() const {
+  return std::all_of(noise_iod.begin(), noise_iod.end(), [](double n) { return n > 0; });
+}
+
 LandmarkWeights68 MarkerCalibration::LandmarkWeights() const {
   LandmarkWeights68 w = EqualLandmarkWeights();
+  if (!HasNoiseModel()) return w;  // unknown for some landmark: equal weights
   double mean = 0;
-  for (double n : noise_iod) {
-    if (!(n > 0)) return w;  // unknown for some landmark: equal weights
-    mean += n / head::kNumLandmarks68;
-  }
+  for (double n : noise_iod) mean += n / head::kNumLandmarks68;
   for (int k = 0; k < head::kNumLandmarks68; ++k) w[k] = std::clamp(mean / noise_iod[k], 0.1, 10.0);
   return w;
 }

@@ -50,6 +50,8 @@ struct MarkerCalibration {
   // constant + jaw_open * per_jaw_open.
   MarkerOffsets68 OffsetsAt(double jaw_open) const;
   bool IsZero() const;  // no offsets and no noise model
+  // The detector's error is known for every landmark (all noise_iod > 0).
+  bool HasNoiseModel() const;
   // Residual weights for the fitters: mean noise / this landmark's noise (the detector's
   // noise model: each squared residual over its variance, scaled to keep the cost's units),
   // clamped to [0.1, 10]; all 1 when the noise is unknown.

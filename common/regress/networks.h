@@ -2,11 +2,11 @@
 // regressor.h). Four MLPs, each Linear + leaky ReLU per hidden layer and a sigmoid output
 // (J's and W's widened by RegressorOptions::weight_output_margin):
 //   P: e_std (D)                      -> 3  (pitch, yaw, roll, each in [0, 1] of [-r, r] deg)
-// (D: the embedding's columns, plus the 136 landmark columns with
-// RegressorOptions::landmark_inputs)
 //   J: e_std ++ P (D + 3)             -> 4  (JawControls(), ARKit weights)
 //   W: e_std ++ P ++ J (D + 7)        -> 48 (ExpressionControls(), ARKit weights)
 //   L: P ++ J ++ W (55)               -> 136 (68 x (x, y), normalised to [0, 1])
+// D: the embedding's columns, plus the 136 landmark columns with
+// RegressorOptions::landmark_inputs.
 // e_std = (e - mean) / std with the synthetic set's per-dimension statistics, stored with the
 // weights so real frames are standardised exactly like the synthetic set they were fit on.
 #ifndef AVATAR_COMMON_REGRESS_NETWORKS_H_

@@ -181,11 +181,8 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   // The landmark inputs need the synthetic rows' landmarks in the detector's definition, with
   // its error measured: an avatar's marker calibration. Without one (the template head) the
   // regressor reads the embedding alone, as everything before session 21 was measured.
-  const bool noise_known =
-      std::any_of(calibration->noise_iod.begin(), calibration->noise_iod.end(),
-                  [](double v) { return v > 0; });
   std::string landmark_inputs_off;
-  if (ro.landmark_inputs && !noise_known) {
+  if (ro.landmark_inputs && !calibration->HasNoiseModel()) {
     ro.landmark_inputs = false;
     landmark_inputs_off = "no marker calibration with the detector's error (the template head)";
   }
