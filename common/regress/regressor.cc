@@ -38,13 +38,16 @@ absl::Status CheckAngle(double deg, const char* set, const char* name, size_t i)
 }
 
 absl::Status CheckInputs(const Embeddings& se, const std::vector<SyntheticExample>& syn,
-                         const Embeddings& re, const std::vector<RealExample>& real) {
+                         const Embeddings& re, const std::vector<RealExample>& real,
+                         bool landmark_inputs) {
   if (se.rows() != static_cast<Eigen::Index>(syn.size())) {
     return Bad(absl::StrCat("synthetic_embeddings has ", se.rows(), " rows but there are ",
                             syn.size(), " synthetic examples"));
   }
   if (syn.size() < 2) return Bad(absl::StrCat("need >= 2 synthetic examples, got ", syn.size()));
-  if (se.cols() < 1) return Bad("synthetic_embeddings has no columns");
+  if (se.cols() < 1 && !landmark_inputs) {
+    return Bad("synthetic_embeddings has no columns (an empty embedding needs landmark_inputs)");
+  }
   if (re.rows() != static_cast<Eigen::Index>(real.size())) {
     return Bad(absl::StrCat("real_embeddings has ", re.rows(), " rows but there are ",
                             real.size(), " real examples"));
@@ -92,6 +95,7 @@ absl::Status CheckInputs(const Embeddings& se, const std::vector<SyntheticExampl
 }
 
 torch::Tensor EmbeddingTensor(const Embeddings& e) {
+  if (e.size() == 0) return torch::zeros({e.rows(), e.cols()});
   return torch::from_blob(const_cast<float*>(e.data()), {e.rows(), e.cols()}, torch::kFloat)
       .clone();
 }
@@ -184,7 +188,7 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
     const RegressorOptions& options, const CancelToken* cancel, const ProgressFn& progress) {
   RETURN_IF_ERROR(options.Validate());
   RETURN_IF_ERROR(
-      CheckInputs(synthetic_embeddings, synthetic, real_embeddings, real));
+      CheckInputs(synthetic_embeddings, synthetic, real_embeddings, real, options.landmark_inputs));
   auto impl = std::make_unique<Impl>();
   impl->num_threads = options.num_threads;
   absl::StatusOr<TrainingReport> report = absl::InternalError("not run");

@@ -144,7 +144,8 @@ class Regressor {
  public:
   // Trains all three stages. synthetic_embeddings rows match synthetic (>= 2 rows);
   // real_embeddings rows match real (may be empty: stage 3 then uses synthetic only).
-  // Same column count (the embedding size) everywhere. INVALID_ARGUMENT on mismatches or
+  // Same column count (the embedding size) everywhere; 0 columns only with
+  // options.landmark_inputs (the landmarks alone). INVALID_ARGUMENT on mismatches or
   // non-finite values (poses outside the ranges are clamped, see TrainingReport);
   // CANCELLED between steps; progress over all stages.
   static absl::StatusOr<std::unique_ptr<Regressor>> Train(

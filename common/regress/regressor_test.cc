@@ -732,6 +732,37 @@ TEST(RegressorLandmarkInputTest, LandmarksHelpWhereTheEmbeddingIsNoisy) {
   EXPECT_EQ((*ignored)[0].weights, (*(*a)->Predict(test_e))[0].weights);
 }
 
+// An empty embedding with landmark_inputs: the MLPs read the landmarks alone (what the
+// TrackMotion service's pseudo-label model is). Without landmark_inputs it is refused.
+TEST(RegressorLandmarkInputTest, TheLandmarksAloneWithAnEmptyEmbedding) {
+  toy::ToyProblem problem(128, /*noise=*/0.5);
+  Embeddings syn_e, test_e;
+  std::vector<SyntheticExample> syn, test;
+  problem.Draw(1500, toy::Sampling(), &syn_e, &syn);
+  problem.Draw(300, toy::Sampling(), &test_e, &test);
+  RegressorOptions o = SmallOptions();
+  o.stage3_steps = 0;
+  const Embeddings none(static_cast<int>(syn.size()), 0);
+  EXPECT_EQ(Regressor::Train(none, syn, Embeddings(), {}, o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  o.landmark_inputs = true;
+  auto model = Regressor::Train(none, syn, Embeddings(), {}, o);
+  ASSERT_TRUE(model.ok()) << model.status();
+  EXPECT_EQ((*model)->embedding_dim(), 0);
+  absl::StatusOr<std::vector<Prediction>> p =
+      (*model)->Predict(Embeddings(static_cast<int>(test.size()), 0), LandmarksOf(test));
+  ASSERT_TRUE(p.ok()) << p.status();
+  const Metrics m = Evaluate(*p, test);
+  std::cout << "landmarks alone: " << m << "\n";
+  // The toy's landmarks are exact projections of pose, jaw and mouth: they carry the jaw
+  // (measured: pose 1.2 deg, jaw MAE 0.03; the noisy embedding alone above 0.073).
+  EXPECT_LT(m.jaw_mae, 0.06);
+  EXPECT_LT(m.pose_mae_deg, 3.0);
+  // A row count that does not match the landmarks is refused.
+  EXPECT_EQ((*model)->Predict(Embeddings(3, 0), LandmarksOf(test)).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 // With standardize_real_separately the real embedding columns lose the clip's mean, which
 // is its average expression; the landmark columns keep the synthetic statistics, so a clip
 // whose jaw is open throughout is still read open. Real frames and test frames come from the

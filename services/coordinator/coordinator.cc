@@ -329,6 +329,11 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
     return absl::InvalidArgumentError(absl::StrCat(
         "marker_calibration_renders must be -1 (off), 0 (default) or 1..2000, got ", calib));
   }
+  const int32_t label_renders = request.options().label_model_renders();
+  if (!(label_renders == -1 || label_renders == 0 || (label_renders >= 100 && label_renders <= 20000))) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "label_model_renders must be -1 (off), 0 (default) or 100..20000, got ", label_renders));
+  }
   const double irw = request.options().inverse_rendering_landmark_weight();
   if (!(irw == -1 || (irw >= 0 && irw <= 10000))) {
     return absl::InvalidArgumentError(absl::StrCat(

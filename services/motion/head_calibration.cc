@@ -75,6 +75,36 @@ render::RenderOptions TexturedHeadRenderOptions() {
   return ro;
 }
 
+absl::StatusOr<std::unique_ptr<TexturedHeadDetector>> TexturedHeadDetector::Create(
+    const head::HeadMesh& mesh, const render::Texture& texture) {
+  RETURN_IF_ERROR(texture.Validate());
+  auto d = std::unique_ptr<TexturedHeadDetector>(new TexturedHeadDetector());
+  ASSIGN_OR_RETURN(d->model_, face::FaceModel::Load(face::kDefaultShapePredictorPath));
+  ASSIGN_OR_RETURN(d->template_, face::LoadHeadFaceTemplate());
+  d->texture_ = &texture;
+  d->mesh_.uvs = mesh.uvs;
+  d->mesh_.triangles = mesh.triangles;
+  return d;
+}
+
+absl::StatusOr<std::optional<TexturedHeadDetector::Detection>> TexturedHeadDetector::Detect(
+    const Eigen::Matrix3Xf& positions, const render::Camera& camera) {
+  mesh_.positions = positions;
+  render::RenderOutputs out;
+  RETURN_IF_ERROR(renderer_.Render(mesh_, camera, texture_, nullptr, TexturedHeadRenderOptions(),
+                                   {}, &out));
+  const cv::Mat bgr = texture::Bgr8FromRgb(out.color);
+  face::FaceAnalyzerOptions ao;
+  ao.crop_size_px = 64;
+  face::FaceAnalyzer analyzer(model_, template_, ao);  // no track: each render detected afresh
+  ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(bgr, 0));
+  if (!fa.has_landmarks) return std::nullopt;
+  Detection d;
+  d.landmarks = fa.landmarks;
+  if (fa.crop.has_value()) d.image_from_crop = fa.crop->image_from_crop;
+  return d;
+}
+
 absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
     const HeadCalibrationOptions& options, fit::MarkerCalibrationReport* report,
@@ -91,15 +121,9 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     ASSIGN_OR_RETURN(frames, RandomKnownFrames(options.renders, options.seed, options.yaw_max_deg,
                                                options.jaw_open_fraction));
   }
-  ASSIGN_OR_RETURN(auto model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
-  ASSIGN_OR_RETURN(face::FaceTemplate tmpl, face::LoadHeadFaceTemplate());
+  ASSIGN_OR_RETURN(std::unique_ptr<TexturedHeadDetector> detector,
+                   TexturedHeadDetector::Create(mesh, texture));
   ASSIGN_OR_RETURN(fit::RigidFitContext context, fit::RigidFitContext::Create(mesh));
-
-  render::RenderMesh render_mesh;
-  render_mesh.uvs = mesh.uvs;
-  render_mesh.triangles = mesh.triangles;
-  const render::RenderOptions ro = TexturedHeadRenderOptions();
-  render::Renderer renderer;
   const double fov = fit::RigidFitOptions{}.fov_x_deg;
 
   std::vector<fit::MarkerCalibrationSample> calib;
@@ -111,14 +135,10 @@ absl::StatusOr<fit::MarkerCalibration> CalibrateHeadMarkers(
     RETURN_IF_ERROR(rig::EvaluateRig(rig, w, &cs.positions));
     cs.camera = render::Camera::FromFov(options.width, options.height, fov, CameraFromPose(f));
     cs.jaw_open = w(rig::kJawOpen);
-    render_mesh.positions = cs.positions;
-    render::RenderOutputs out;
-    RETURN_IF_ERROR(renderer.Render(render_mesh, cs.camera, &texture, nullptr, ro, {}, &out));
-    const cv::Mat bgr = texture::Bgr8FromRgb(out.color);
-    face::FaceAnalyzer analyzer(model, tmpl);  // no track: each render detected afresh
-    ASSIGN_OR_RETURN(face::FrameAnalysis fa, analyzer.Analyze(bgr, 0));
-    if (!fa.has_landmarks) continue;
-    cs.detected_px = fa.landmarks;
+    ASSIGN_OR_RETURN(std::optional<TexturedHeadDetector::Detection> detected,
+                     detector->Detect(cs.positions, cs.camera));
+    if (!detected.has_value()) continue;
+    cs.detected_px = detected->landmarks;
     calib.push_back(std::move(cs));
   }
   fit::MarkerCalibrationReport rep;

@@ -7,9 +7,13 @@
 #define AVATAR_SERVICES_MOTION_HEAD_CALIBRATION_H_
 
 #include <cstdint>
+#include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/face/face_analyzer.h"
+#include "common/face/face_template.h"
 #include "common/fit/marker_calibration.h"
 #include "common/head/head_mesh.h"
 #include "common/motion/performance.h"
@@ -50,6 +54,35 @@ absl::StatusOr<std::vector<motion::FrameSolve>> RandomKnownFrames(int count, uin
 // Lighting and outputs of the textured renders (colour only, flat-ish light on a blue-grey
 // background, like the GRID clips); motion_eval's synthetic clips use the same.
 render::RenderOptions TexturedHeadRenderOptions();
+
+// The head's textured mesh rendered (TexturedHeadRenderOptions) and dlib run afresh on each
+// render (no track): what the detector reports on a head whose parameters are known. The
+// marker calibration and the pseudo-labels' landmark model (landmark_label_model.h) both
+// see the head this way. Not thread-safe: one per thread.
+class TexturedHeadDetector {
+ public:
+  // `mesh` and `texture` must outlive it. INVALID_ARGUMENT for an invalid texture; the
+  // detector model's errors (NOT_FOUND when it is not installed).
+  static absl::StatusOr<std::unique_ptr<TexturedHeadDetector>> Create(
+      const head::HeadMesh& mesh, const render::Texture& texture);
+  struct Detection {
+    face::Landmarks2d landmarks;  // image pixels of the camera
+    // The analyzer's aligned crop of the render (as the analyze stage aligns a frame), 64 px.
+    face::Similarity2d image_from_crop = face::Similarity2d::Zero();
+  };
+  // The 68 landmarks on a render of `positions` (the full mesh, e.g. the rig evaluated);
+  // nullopt when dlib finds no face.
+  absl::StatusOr<std::optional<Detection>> Detect(const Eigen::Matrix3Xf& positions,
+                                                  const render::Camera& camera);
+
+ private:
+  TexturedHeadDetector() = default;
+  const render::Texture* texture_ = nullptr;
+  std::shared_ptr<const face::FaceModel> model_;
+  face::FaceTemplate template_;
+  render::RenderMesh mesh_;
+  render::Renderer renderer_;
+};
 
 // INVALID_ARGUMENT for bad options, a rig that does not match the mesh or an invalid
 // texture; FAILED_PRECONDITION when dlib finds the face in fewer than 10 renders; CANCELLED

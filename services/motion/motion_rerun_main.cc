@@ -14,6 +14,9 @@
 //                [--regressor_reads_input_latent] [--standardize_real_separately]
 //                [--weight_output_margin=M] [--regressor_seed=S] [--landmark_inputs=B]
 //                [--landmark_input_noise=S] [--real_landmark_input_noise_scale=S]
+//                [--pseudo_labels=model|fit] [--label_model_noise=S]
+//                [--label_model_renders=N] [--label_model_seed=N] [--label_model_steps=N]
+//                [--label_model_ensemble=N]
 //                [--landmark_delta=D] [--avatar_key=KEY [--marker_calibration_renders=N]]
 //                [--retrain_steps=N [--train_learning_rate=R] [--train_priority_weight=W]
 //                 [--train_dssim_weight=W] [--train_batch_size=B]] [--train_model=KEY]
@@ -73,6 +76,15 @@ ABSL_FLAG(double, weight_output_margin, -1,
 ABSL_FLAG(bool, landmark_inputs, avatar::MotionStageOptions{}.regressor.landmark_inputs,
           "the regressor's MLPs read the frame's landmarks besides the embedding "
           "(RegressorOptions::landmark_inputs)");
+ABSL_FLAG(std::string, pseudo_labels, "model",
+          "stage 3's pseudo-label weights: 'model' (MotionStageOptions::PseudoLabels::"
+          "kLandmarkModel, the default) or 'fit' (the landmark solver's)");
+ABSL_FLAG(double, label_model_noise, -1,
+          "override LandmarkLabelModelOptions::input_noise (x the calibrated detector error)");
+ABSL_FLAG(int, label_model_renders, -1, "override LandmarkLabelModelOptions::renders");
+ABSL_FLAG(int, label_model_seed, -1, "override LandmarkLabelModelOptions::seed");
+ABSL_FLAG(int, label_model_steps, -1, "override LandmarkLabelModelOptions::steps");
+ABSL_FLAG(int, label_model_ensemble, -1, "override LandmarkLabelModelOptions::ensemble");
 ABSL_FLAG(double, landmark_input_noise, -1,
           "override MotionStageOptions::regressor_landmark_input_noise (x the calibrated "
           "detector error on the synthetic rows' landmark inputs; 0 = exact)");
@@ -232,6 +244,28 @@ absl::Status Run() {
   ro.landmark_inputs = absl::GetFlag(FLAGS_landmark_inputs);
   if (absl::GetFlag(FLAGS_real_landmark_input_noise_scale) >= 0) {
     ro.real_landmark_input_noise_scale = absl::GetFlag(FLAGS_real_landmark_input_noise_scale);
+  }
+  if (const std::string p = absl::GetFlag(FLAGS_pseudo_labels); p == "fit") {
+    options.regressor_pseudo_labels = MotionStageOptions::PseudoLabels::kLandmarkFit;
+  } else if (p == "model") {
+    options.regressor_pseudo_labels = MotionStageOptions::PseudoLabels::kLandmarkModel;
+  } else {
+    return absl::InvalidArgumentError("--pseudo_labels must be 'model' or 'fit'");
+  }
+  if (absl::GetFlag(FLAGS_label_model_noise) >= 0) {
+    options.label_model.input_noise = absl::GetFlag(FLAGS_label_model_noise);
+  }
+  if (absl::GetFlag(FLAGS_label_model_renders) >= 0) {
+    options.label_model.renders = absl::GetFlag(FLAGS_label_model_renders);
+  }
+  if (absl::GetFlag(FLAGS_label_model_ensemble) >= 0) {
+    options.label_model.ensemble = absl::GetFlag(FLAGS_label_model_ensemble);
+  }
+  if (absl::GetFlag(FLAGS_label_model_steps) >= 0) {
+    options.label_model.steps = absl::GetFlag(FLAGS_label_model_steps);
+  }
+  if (absl::GetFlag(FLAGS_label_model_seed) >= 0) {
+    options.label_model.seed = absl::GetFlag(FLAGS_label_model_seed);
   }
   if (absl::GetFlag(FLAGS_landmark_input_noise) >= 0) {
     options.regressor_landmark_input_noise = absl::GetFlag(FLAGS_landmark_input_noise);

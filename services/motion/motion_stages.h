@@ -23,6 +23,7 @@
 #include "common/motion/random_rig_set.h"
 #include "common/regress/regressor.h"
 #include "services/motion/head_calibration.h"
+#include "services/motion/landmark_label_model.h"
 #include "services/motion/motion_head.h"
 #include "services/stage/stage.h"
 
@@ -117,6 +118,15 @@ struct MotionStageOptions {
   // 1 against 0: held-out landmark error lower in 3 of 4 runs, jawOpen within the seeds'
   // spread (docs/PERFORMANCE.md, session 21).
   double regressor_landmark_input_noise = 1;
+  // Stage 3's pseudo-labels on the real frames: the head pose is the landmark solver's fit
+  // either way (only frames it explains are labelled); the 52 weights are the fit's too
+  // (kLandmarkFit) or those of a model learned from textured renders of the head
+  // (kLandmarkModel, LandmarkLabelModel: the landmarks alone -> the weights). The learned
+  // model needs an avatar (a texture to render and the detector's calibrated error); the
+  // template head keeps the fit.
+  enum class PseudoLabels { kLandmarkFit, kLandmarkModel };
+  PseudoLabels regressor_pseudo_labels = PseudoLabels::kLandmarkModel;
+  LandmarkLabelModelOptions label_model;
   // The regressor reads [E(D_S(E(I))), E(I)] instead of METHOD.md §9's E(D_S(E(I))) alone
   // (the chain computes E(I) anyway; the solve reads the kind off the trained regressor).
   // The swap's embedding hardly carries the jaw (R² 0.25 on synthetic samples, the single

@@ -16,6 +16,7 @@
 #include "common/deepfake/model.h"
 #include "common/fit/expression_fit.h"
 #include "common/motion/segset_dataset.h"
+#include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
 #include "services/motion/motion_head.h"
 #include "services/motion/motion_stages.h"
@@ -205,6 +206,57 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   // weighs them (real_label_weight > 0), the landmark solver's pose and weights as
   // pseudo-labels where its fit explains the landmarks (fit RMS <= real_label_max_rms_iod).
   ASSIGN_OR_RETURN(AnalysedFrameSet frames, ReadAnalysedFrames(ctx.store, frames_key));
+  // The pseudo-labels' weights from a model of the detector learned on renders of the head.
+  std::unique_ptr<LandmarkLabelModel> label_model;
+  nlohmann::json label_model_report;
+  std::string pseudo_labels = "landmark fit";
+  LandmarkLabelModelOptions lmo = options.label_model;
+  const int label_renders = ctx.request->motion_options().label_model_renders();
+  if (label_renders > 0) lmo.renders = label_renders;
+  if (const int steps = ctx.request->motion_options().regressor_steps(); steps > 0) {
+    lmo.steps = steps;
+  }
+  if (ro.real_label_weight > 0 && !frames.frames.empty() &&
+      options.regressor_pseudo_labels == MotionStageOptions::PseudoLabels::kLandmarkModel) {
+    if (label_renders == -1) {
+      label_model_report = {{"off", "MotionOptions.label_model_renders = -1"}};
+    } else if (head->texture_image.empty() || !calibration->HasNoiseModel()) {
+      label_model_report = {{"off", "no texture to render or no detector error measured (the "
+                                    "template head)"}};
+    } else {
+      ASSIGN_OR_RETURN(render::Texture texture, DecodeTexture(head->texture_image));
+      LabelModelView view;
+      view.width = frames.frames[0].width;
+      view.height = frames.frames[0].height;
+      view.fov_x_deg = options.landmark_fit.rigid.fov_x_deg;
+      std::vector<double> iods;
+      for (const AnalysedFrame& f : frames.frames) {
+        iods.push_back((f.landmarks[36] - f.landmarks[45]).norm());
+      }
+      std::nth_element(iods.begin(), iods.begin() + iods.size() / 2, iods.end());
+      view.face_iod_px = iods[iods.size() / 2];
+      ctx.Report(0.0, "training the pseudo-labels' landmark model on renders of the avatar");
+      LandmarkLabelModelReport lr;
+      ASSIGN_OR_RETURN(
+          label_model,
+          LandmarkLabelModel::Train(
+              head->mesh, head->rig, texture, view,
+              std::vector<double>(calibration->noise_iod.begin(), calibration->noise_iod.end()),
+              lmo, ctx.cancel,
+              [&](int done, int total) {
+                ctx.Report(0.0, absl::StrCat("label model: ", done, " of ", total,
+                                             " renders detected"));
+              },
+              &lr));
+      pseudo_labels = "landmark model";
+      label_model_report = {{"renders", lr.renders},
+                            {"detected", lr.detected},
+                            {"distance_m", lr.distance_m},
+                            {"input_noise", lmo.input_noise},
+                            {"render_seconds", lr.render_seconds},
+                            {"training_seconds", lr.training_seconds}};
+    }
+  }
   std::unique_ptr<PseudoLabeller> labeller;
   if (ro.real_label_weight > 0) {
     fit::ExpressionFitOptions fo = options.landmark_fit;
@@ -215,6 +267,8 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   std::vector<cv::Mat> real_crops;
   std::vector<regress::RealExample> real;
   int held_out = 0, labelled = 0;
+  std::vector<int> label_frames;
+  std::vector<float> label_jaw_open;
   for (size_t i = 0; i < frames.frames.size(); ++i) {
     RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
     const AnalysedFrame& f = frames.frames[i];
@@ -227,6 +281,13 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
     }
     ASSIGN_OR_RETURN(cv::Mat img, GetImage(ctx.store, f.crop_key));
     ex.landmarks = CropLandmarks(f.landmarks, f.image_from_crop, img.cols);
+    if (ex.labelled && label_model != nullptr) {
+      ASSIGN_OR_RETURN(ex.weights, label_model->Weights(ex.landmarks));
+    }
+    if (ex.labelled) {  // for scoring the labels against a synthetic clip's truth
+      label_frames.push_back(f.frame);
+      label_jaw_open.push_back(ex.weights(rig::kJawOpen));
+    }
     labelled += ex.labelled ? 1 : 0;
     real.push_back(std::move(ex));
     real_crops.push_back(img);
@@ -285,6 +346,9 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
        {"real_frames_trained", real.size()},
        {"real_frames_pseudo_labelled", labelled},
        {"real_label_weight", ro.real_label_weight},
+       {"pseudo_labels", ro.real_label_weight > 0 ? pseudo_labels : "none"},
+       {"label_model", label_model_report},
+       {"pseudo_label_jaw_open", {{"frames", label_frames}, {"values", label_jaw_open}}},
        {"embedding", options.regressor_reads_input_latent ? "[E(D_S(E(I))), E(I)]" : "E(D_S(E(I)))"},
        {"landmark_inputs", ro.landmark_inputs},
        {"landmark_inputs_off", landmark_inputs_off},

@@ -242,6 +242,15 @@ TEST_F(BadInputTest, BadJobRequestsCreateNoJob) {
   EXPECT_EQ(badprecision.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(badprecision.status().message().find("regressor_precision must be"), std::string::npos)
       << badprecision.status();
+  for (int n : {-2, 50, 20001}) {
+    v1::MotionOptions labels;
+    labels.set_label_model_renders(n);
+    auto badlabels = client_->TrackMotion(video->video_id(), "", labels);
+    EXPECT_EQ(badlabels.status().code(), absl::StatusCode::kInvalidArgument) << n;
+    EXPECT_NE(badlabels.status().message().find("label_model_renders must be -1 (off)"),
+              std::string::npos)
+        << badlabels.status();
+  }
   auto badavatar = client_->TrackMotion(video->video_id(), "avt_0123456789abcdef", {});
   EXPECT_EQ(badavatar.status().code(), absl::StatusCode::kNotFound);
   auto jobs = client_->ListJobs();

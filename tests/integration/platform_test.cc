@@ -140,6 +140,7 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   ro.set_train_steps(4);
   ro.set_regressor_steps(40);
   ro.set_marker_calibration_renders(40);
+  ro.set_label_model_renders(100);
   auto rtrack = client->TrackMotion(video->video_id(), final_job->avatar_id(), ro);
   ASSERT_TRUE(rtrack.ok()) << rtrack.status();
   auto rdone = client->Wait(rtrack->job_id());
@@ -160,6 +161,10 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_EQ(rreport["landmark_inputs"], true) << rreport.dump();
   EXPECT_GT(rreport["landmark_input_noise"].get<double>(), 0) << rreport.dump();
   EXPECT_EQ(rsolve["regressor_reads_landmarks"], true) << rsolve.dump();
+  // Stage 3's pseudo-label weights come from the landmark model trained on renders of it.
+  EXPECT_EQ(rreport["pseudo_labels"], "landmark model") << rreport.dump();
+  EXPECT_EQ(rreport["label_model"]["renders"], 100) << rreport.dump();
+  EXPECT_GT(rreport["label_model"]["detected"].get<int>(), 0) << rreport.dump();
   EXPECT_GT(rsolve["frames_with_face"].get<int>(), 0);
 }
 
@@ -425,6 +430,10 @@ TEST(PlatformTest, TrackMotionWithRegressor) {
   EXPECT_EQ(regress["real_standardization"], "real frames' own");
   // The template head has no marker calibration, so the regressor reads the embedding alone.
   EXPECT_EQ(regress["landmark_inputs"], false);
+  // Nor a texture to render: the pseudo-labels are the landmark solver's.
+  EXPECT_EQ(regress["pseudo_labels"], "landmark fit") << regress.dump();
+  EXPECT_NE(regress["label_model"].value("off", "").find("template head"), std::string::npos)
+      << regress.dump();
   EXPECT_NE(regress["landmark_inputs_off"].get<std::string>().find("template head"),
             std::string::npos)
       << regress.dump();

@@ -1,0 +1,199 @@
+#include "services/motion/landmark_label_model.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <optional>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "common/motion/performance.h"
+#include "common/util/status_macros.h"
+#include "services/motion/head_calibration.h"
+#include "services/motion/motion_head.h"
+#include "services/motion/regress_data.h"
+
+namespace avatar {
+namespace {
+
+constexpr int kCropPx = 64;  // the detector's crop; normalised landmarks do not depend on it
+constexpr double kProbeDistanceM = 0.6;
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+}  // namespace
+
+absl::Status LandmarkLabelModelOptions::Validate() const {
+  if (renders < 100) return absl::InvalidArgumentError("LandmarkLabelModelOptions.renders must be >= 100");
+  if (!(yaw_max_deg > 0 && yaw_max_deg <= 80)) {
+    return absl::InvalidArgumentError("LandmarkLabelModelOptions.yaw_max_deg must be in (0, 80]");
+  }
+  if (!(jaw_open_fraction >= 0 && jaw_open_fraction <= 1)) {
+    return absl::InvalidArgumentError("LandmarkLabelModelOptions.jaw_open_fraction must be in [0, 1]");
+  }
+  if (!(input_noise >= 0 && input_noise <= 10)) {
+    return absl::InvalidArgumentError("LandmarkLabelModelOptions.input_noise must be in [0, 10]");
+  }
+  if (steps < 1) return absl::InvalidArgumentError("LandmarkLabelModelOptions.steps must be >= 1");
+  if (ensemble < 1 || ensemble > 16) {
+    return absl::InvalidArgumentError("LandmarkLabelModelOptions.ensemble must be in [1, 16]");
+  }
+  if (threads < 0) return absl::InvalidArgumentError("LandmarkLabelModelOptions.threads must be >= 0");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
+    const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
+    const LabelModelView& view, const std::vector<double>& noise_iod,
+    const LandmarkLabelModelOptions& options, const CancelToken* cancel,
+    const std::function<void(int, int)>& progress, LandmarkLabelModelReport* report) {
+  RETURN_IF_ERROR(options.Validate());
+  if (view.width < 64 || view.height < 64 || !(view.fov_x_deg > 1 && view.fov_x_deg < 179) ||
+      !std::isfinite(view.face_iod_px)) {
+    return absl::InvalidArgumentError("LabelModelView: frames >= 64x64, fov in (1, 179)");
+  }
+  if (options.input_noise > 0 && noise_iod.size() != head::kNumLandmarks68) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "input_noise needs the detector's error for the 68 landmarks, got ", noise_iod.size()));
+  }
+  if (rig.num_vertices() != mesh.num_vertices()) {
+    return absl::InvalidArgumentError(absl::StrCat("rig (", rig.num_vertices(),
+                                                   " vertices) does not match the mesh (",
+                                                   mesh.num_vertices(), ")"));
+  }
+  const auto start = std::chrono::steady_clock::now();
+  ASSIGN_OR_RETURN(std::vector<motion::FrameSolve> known,
+                   RandomKnownFrames(options.renders, options.seed, options.yaw_max_deg,
+                                     options.jaw_open_fraction));
+  const int n = static_cast<int>(known.size());
+  int threads = options.threads > 0 ? options.threads
+                                    : static_cast<int>(std::thread::hardware_concurrency());
+  threads = std::clamp(threads, 1, n);
+  std::vector<std::unique_ptr<TexturedHeadDetector>> detectors;
+  for (int t = 0; t < threads; ++t) {
+    ASSIGN_OR_RETURN(auto d, TexturedHeadDetector::Create(mesh, texture));
+    detectors.push_back(std::move(d));
+  }
+
+  // The distance at which the neutral frontal head shows the clip's face size.
+  double distance = kProbeDistanceM;
+  if (view.face_iod_px > 0) {
+    motion::FrameSolve probe;
+    probe.translation_m = Eigen::Vector3d(0, 0, -kProbeDistanceM);
+    Eigen::Matrix3Xf positions;
+    RETURN_IF_ERROR(rig::EvaluateRig(rig, Eigen::VectorXf::Zero(motion::kNumWeights), &positions));
+    ASSIGN_OR_RETURN(std::optional<TexturedHeadDetector::Detection> d,
+                     detectors[0]->Detect(positions, render::Camera::FromFov(
+                                                         view.width, view.height, view.fov_x_deg,
+                                                         CameraFromPose(probe))));
+    if (d.has_value()) {
+      const double iod = (d->landmarks[36] - d->landmarks[45]).norm();
+      distance = std::clamp(kProbeDistanceM * iod / view.face_iod_px, 0.15, 5.0);
+    }
+  }
+
+  std::vector<std::optional<regress::SyntheticExample>> rows(n);
+  std::atomic<int> next{0}, done{0};
+  absl::Mutex mu;
+  absl::Status first_error;
+  auto work = [&](TexturedHeadDetector* detector) {
+    Eigen::Matrix3Xf positions;
+    Eigen::VectorXf w(motion::kNumWeights);
+    for (int i = next++; i < n; i = next++) {
+      motion::FrameSolve f = known[i];
+      f.translation_m = Eigen::Vector3d(0, 0, -distance);
+      for (int k = 0; k < motion::kNumWeights; ++k) w[k] = f.weights[k];
+      absl::Status st = cancel != nullptr ? cancel->Check() : absl::OkStatus();
+      if (st.ok()) st = rig::EvaluateRig(rig, w, &positions);
+      if (st.ok()) {
+        const Eigen::Isometry3d cam_from_head = CameraFromPose(f);
+        auto d = detector->Detect(positions, render::Camera::FromFov(view.width, view.height,
+                                                                      view.fov_x_deg, cam_from_head));
+        if (!d.ok()) {
+          st = d.status();
+        } else if (d->has_value()) {
+          regress::SyntheticExample ex;
+          CropPose(cam_from_head.linear(), (*d)->image_from_crop, &ex.pitch_deg, &ex.yaw_deg,
+                   &ex.roll_deg);
+          ex.weights = w;
+          ex.landmarks = CropLandmarks((*d)->landmarks, (*d)->image_from_crop, kCropPx);
+          rows[i] = std::move(ex);
+        }
+      }
+      if (!st.ok()) {
+        absl::MutexLock lock(&mu);
+        if (first_error.ok()) first_error = st;
+        next = n;
+        return;
+      }
+      if (const int k = ++done; progress && k % 100 == 0) {
+        absl::MutexLock lock(&mu);
+        progress(k, n);
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(work, detectors[t].get());
+  work(detectors[0].get());
+  for (std::thread& t : pool) t.join();
+  RETURN_IF_ERROR(first_error);
+
+  std::vector<regress::SyntheticExample> synthetic;
+  for (std::optional<regress::SyntheticExample>& r : rows) {
+    if (r.has_value()) synthetic.push_back(*std::move(r));
+  }
+  LandmarkLabelModelReport rep;
+  rep.renders = n;
+  rep.detected = static_cast<int>(synthetic.size());
+  rep.distance_m = distance;
+  rep.render_seconds = Seconds(start);
+  if (report != nullptr) *report = rep;
+  if (synthetic.size() < 100) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "dlib found the face in only ", synthetic.size(), " of ", n,
+        " renders of the head (the label model needs 100): its texture may not show a face"));
+  }
+
+  regress::RegressorOptions ro;
+  ro.landmark_inputs = true;
+  ro.weight_output_margin = 0.1;
+  ro.stage1_steps = options.steps;
+  ro.stage2_steps = 1;  // L is not used
+  ro.stage3_steps = 0;
+  ro.seed = options.seed;
+  ro.num_threads = options.threads;
+  if (options.input_noise > 0) {
+    for (double v : noise_iod) ro.landmark_input_noise_iod.push_back(std::min(1.0, options.input_noise * v));
+  }
+  const auto train_start = std::chrono::steady_clock::now();
+  std::vector<std::unique_ptr<regress::Regressor>> models;
+  for (int m = 0; m < options.ensemble; ++m) {
+    ro.seed = options.seed + m;
+    ASSIGN_OR_RETURN(std::unique_ptr<regress::Regressor> model,
+                     regress::Regressor::Train(
+                         regress::Embeddings(static_cast<int>(synthetic.size()), 0), synthetic,
+                         regress::Embeddings(0, 0), {}, ro, cancel));
+    models.push_back(std::move(model));
+  }
+  rep.training_seconds = Seconds(train_start);
+  if (report != nullptr) *report = rep;
+  return std::unique_ptr<LandmarkLabelModel>(new LandmarkLabelModel(std::move(models)));
+}
+
+absl::StatusOr<Eigen::VectorXf> LandmarkLabelModel::Weights(
+    const regress::NormalizedLandmarks& landmarks) const {
+  Eigen::VectorXf sum = Eigen::VectorXf::Zero(motion::kNumWeights);
+  for (const std::unique_ptr<regress::Regressor>& m : models_) {
+    ASSIGN_OR_RETURN(std::vector<regress::Prediction> p,
+                     m->Predict(regress::Embeddings(1, 0), {landmarks},
+                                regress::Regressor::Domain::kSynthetic));
+    sum += p[0].weights;
+  }
+  return Eigen::VectorXf(sum / static_cast<float>(models_.size()));
+}
+
+}  // namespace avatar

@@ -1,0 +1,95 @@
+// Pseudo-labels for the regressor's real frames (METHOD.md §9, stage 3; an addition to the
+// paper) from a learned model of the detector: an MLP from the 68 detected landmarks alone
+// (regress::Regressor with an empty embedding and landmark_inputs) to the 52 weights,
+// trained on textured renders of the head at random known parameters, each seen like the
+// clip's frames (its frame size, the landmark solver's lens, the face as large as in the
+// clip) and detected by dlib afresh (TexturedHeadDetector).
+//
+// Why: the landmark solver explains the landmarks with the rig under an L2 prior, and where
+// several mouth shapes join a wide-open jaw (lips rolled in, shrugged, puckered) 68 points
+// cannot tell them apart; it then reads the jaw 0.1-0.3 low. A model trained on renders
+// learns what dlib reports on this face for each expression, and the expected weights
+// given what it reports, under the §7 sampler's distribution of expressions
+// (docs/PERFORMANCE.md, session 22).
+#ifndef AVATAR_SERVICES_MOTION_LANDMARK_LABEL_MODEL_H_
+#define AVATAR_SERVICES_MOTION_LANDMARK_LABEL_MODEL_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/head/head_mesh.h"
+#include "common/regress/regressor.h"
+#include "common/render/renderer.h"
+#include "common/rig/rig.h"
+#include "common/util/cancel.h"
+
+namespace avatar {
+
+struct LandmarkLabelModelOptions {
+  int renders = 3000;
+  // Not the marker calibration's seed (1) nor the evaluation clips' (motion_eval make-clip
+  // --seed=1|2): the sampler with one seed draws the same parameters.
+  uint64_t seed = 7919;
+  // Poses and expressions: RandomKnownFrames (head_calibration.h), as the calibration.
+  double yaw_max_deg = 40;
+  double jaw_open_fraction = 0.5;
+  // Gaussian noise on the training landmarks, in units of the detector's measured error per
+  // landmark (the marker calibration's noise_iod): makes the labels less sensitive to the
+  // detector's frame-to-frame noise, at some bias toward the mean. 0: none.
+  double input_noise = 0.5;
+  int steps = 4000;   // training steps (regress::RegressorOptions::stage1_steps)
+  // Models trained on the same renders from different initialisations (seed, seed + 1, ...),
+  // their weights averaged.
+  int ensemble = 3;
+  // Renders in parallel (one detector each) and the training's torch threads; 0: one per
+  // core.
+  int threads = 0;
+  absl::Status Validate() const;
+};
+
+struct LandmarkLabelModelReport {
+  int renders = 0;
+  int detected = 0;         // renders dlib found the face in (the training rows)
+  double distance_m = 0;    // head distance that gives the clip's face size
+  double render_seconds = 0, training_seconds = 0;
+};
+
+// Where the frames are seen from.
+struct LabelModelView {
+  int width = 640, height = 480;  // the clip's frame size
+  double fov_x_deg = 40;          // the landmark solver's lens (fit::RigidFitOptions)
+  double face_iod_px = 0;         // the clip's median inter-ocular distance; <= 0: 0.6 m away
+};
+
+class LandmarkLabelModel {
+ public:
+  // `noise_iod`: 68 values (the calibration's) when options.input_noise > 0.
+  // INVALID_ARGUMENT for bad options, view, texture or a rig that does not match the mesh;
+  // FAILED_PRECONDITION when dlib finds the face in fewer than 100 renders; CANCELLED.
+  // `progress(done, total)` every 100 renders.
+  static absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> Train(
+      const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
+      const LabelModelView& view, const std::vector<double>& noise_iod,
+      const LandmarkLabelModelOptions& options, const CancelToken* cancel = nullptr,
+      const std::function<void(int, int)>& progress = nullptr,
+      LandmarkLabelModelReport* report = nullptr);
+
+  // The 52 weights (ARKit order, in [0, 1]) for a frame's detected landmarks in its aligned
+  // crop (regress_data.h, CropLandmarks). INVALID_ARGUMENT for non-finite landmarks.
+  absl::StatusOr<Eigen::VectorXf> Weights(const regress::NormalizedLandmarks& landmarks) const;
+
+ private:
+  explicit LandmarkLabelModel(std::vector<std::unique_ptr<regress::Regressor>> models)
+      : models_(std::move(models)) {}
+  std::vector<std::unique_ptr<regress::Regressor>> models_;
+};
+
+}  // namespace avatar
+
+#endif  // AVATAR_SERVICES_MOTION_LANDMARK_LABEL_MODEL_H_
