@@ -76,10 +76,14 @@ render::RenderOptions TexturedHeadRenderOptions() {
 }
 
 absl::StatusOr<std::unique_ptr<TexturedHeadDetector>> TexturedHeadDetector::Create(
-    const head::HeadMesh& mesh, const render::Texture& texture) {
+    const head::HeadMesh& mesh, const render::Texture& texture,
+    std::shared_ptr<const face::FaceModel> model) {
   RETURN_IF_ERROR(texture.Validate());
   auto d = std::unique_ptr<TexturedHeadDetector>(new TexturedHeadDetector());
-  ASSIGN_OR_RETURN(d->model_, face::FaceModel::Load(face::kDefaultShapePredictorPath));
+  if (model == nullptr) {
+    ASSIGN_OR_RETURN(model, face::FaceModel::Load(face::kDefaultShapePredictorPath));
+  }
+  d->model_ = std::move(model);
   ASSIGN_OR_RETURN(d->template_, face::LoadHeadFaceTemplate());
   d->texture_ = &texture;
   d->mesh_.uvs = mesh.uvs;

@@ -61,10 +61,13 @@ render::RenderOptions TexturedHeadRenderOptions();
 // see the head this way. Not thread-safe: one per thread.
 class TexturedHeadDetector {
  public:
-  // `mesh` and `texture` must outlive it. INVALID_ARGUMENT for an invalid texture; the
-  // detector model's errors (NOT_FOUND when it is not installed).
+  // `mesh` and `texture` must outlive it. `model`: a loaded shape predictor to share
+  // (detectors on several threads need only one); null loads the default. INVALID_ARGUMENT
+  // for an invalid texture; the detector model's errors (NOT_FOUND when it is not installed).
   static absl::StatusOr<std::unique_ptr<TexturedHeadDetector>> Create(
-      const head::HeadMesh& mesh, const render::Texture& texture);
+      const head::HeadMesh& mesh, const render::Texture& texture,
+      std::shared_ptr<const face::FaceModel> model = nullptr);
+  const std::shared_ptr<const face::FaceModel>& model() const { return model_; }
   struct Detection {
     face::Landmarks2d landmarks;  // image pixels of the camera
     // The analyzer's aligned crop of the render (as the analyze stage aligns a frame), 64 px.

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "common/motion/performance.h"
+#include "common/render/thread_pool.h"
 #include "common/util/status_macros.h"
 #include "services/motion/head_calibration.h"
 #include "services/motion/motion_head.h"
@@ -74,8 +75,9 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
                                     : static_cast<int>(std::thread::hardware_concurrency());
   threads = std::clamp(threads, 1, n);
   std::vector<std::unique_ptr<TexturedHeadDetector>> detectors;
-  for (int t = 0; t < threads; ++t) {
-    ASSIGN_OR_RETURN(auto d, TexturedHeadDetector::Create(mesh, texture));
+  for (int t = 0; t < threads; ++t) {  // one shape predictor, loaded once
+    ASSIGN_OR_RETURN(auto d, TexturedHeadDetector::Create(
+                                 mesh, texture, t == 0 ? nullptr : detectors[0]->model()));
     detectors.push_back(std::move(d));
   }
 
@@ -97,13 +99,14 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
   }
 
   std::vector<std::optional<regress::SyntheticExample>> rows(n);
-  std::atomic<int> next{0}, done{0};
-  absl::Mutex mu;
-  absl::Status first_error;
-  auto work = [&](TexturedHeadDetector* detector) {
+  std::vector<absl::Status> errors(threads);
+  std::atomic<int> done{0};
+  absl::Mutex mu;  // serialises the progress callback
+  // Chunk t renders samples t, t + threads, ... with detector t.
+  const auto work = [&](int t) {
     Eigen::Matrix3Xf positions;
     Eigen::VectorXf w(motion::kNumWeights);
-    for (int i = next++; i < n; i = next++) {
+    for (int i = t; i < n; i += threads) {
       motion::FrameSolve f = known[i];
       f.translation_m = Eigen::Vector3d(0, 0, -distance);
       for (int k = 0; k < motion::kNumWeights; ++k) w[k] = f.weights[k];
@@ -111,8 +114,9 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
       if (st.ok()) st = rig::EvaluateRig(rig, w, &positions);
       if (st.ok()) {
         const Eigen::Isometry3d cam_from_head = CameraFromPose(f);
-        auto d = detector->Detect(positions, render::Camera::FromFov(view.width, view.height,
-                                                                      view.fov_x_deg, cam_from_head));
+        auto d = detectors[t]->Detect(positions, render::Camera::FromFov(
+                                                     view.width, view.height, view.fov_x_deg,
+                                                     cam_from_head));
         if (!d.ok()) {
           st = d.status();
         } else if (d->has_value()) {
@@ -125,9 +129,7 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
         }
       }
       if (!st.ok()) {
-        absl::MutexLock lock(&mu);
-        if (first_error.ok()) first_error = st;
-        next = n;
+        errors[t] = st;
         return;
       }
       if (const int k = ++done; progress && k % 100 == 0) {
@@ -136,11 +138,8 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
       }
     }
   };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(work, detectors[t].get());
-  work(detectors[0].get());
-  for (std::thread& t : pool) t.join();
-  RETURN_IF_ERROR(first_error);
+  render::ThreadPool(threads).ParallelFor(threads, work);
+  for (const absl::Status& st : errors) RETURN_IF_ERROR(st);
 
   std::vector<regress::SyntheticExample> synthetic;
   for (std::optional<regress::SyntheticExample>& r : rows) {
