@@ -25,6 +25,7 @@
 //              parameters (seed + 77); prints a JSON report, writes the table for direct.
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <random>
@@ -250,6 +251,9 @@ absl::StatusOr<std::pair<double, double>> EncodedPsnr(const std::string& path,
 absl::Status MakeClip() {
   const std::string out_dir = absl::GetFlag(FLAGS_out_dir);
   if (out_dir.empty()) return absl::InvalidArgumentError("make-clip needs --out_dir");
+  if (std::error_code ec; !std::filesystem::create_directories(out_dir, ec) && ec) {
+    return absl::FailedPreconditionError(absl::StrCat("cannot create ", out_dir, ": ", ec.message()));
+  }
   const int n = FramesFlag(100);
   const double fps = absl::GetFlag(FLAGS_fps);
   const int key_every = absl::GetFlag(FLAGS_key_every);
