@@ -51,7 +51,8 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
     const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
     const LabelModelView& view, const std::vector<double>& noise_iod,
     const LandmarkLabelModelOptions& options, const CancelToken* cancel,
-    const std::function<void(int, int)>& progress, LandmarkLabelModelReport* report) {
+    const std::function<void(const std::string&)>& progress,
+    LandmarkLabelModelReport* report) {
   RETURN_IF_ERROR(options.Validate());
   if (view.width < 64 || view.height < 64 || !(view.fov_x_deg > 1 && view.fov_x_deg < 179) ||
       !std::isfinite(view.face_iod_px)) {
@@ -134,7 +135,7 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
       }
       if (const int k = ++done; progress && k % 100 == 0) {
         absl::MutexLock lock(&mu);
-        progress(k, n);
+        progress(absl::StrCat("label model: ", k, " of ", n, " renders detected"));
       }
     }
   };
@@ -169,15 +170,32 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
     for (double v : noise_iod) ro.landmark_input_noise_iod.push_back(std::min(1.0, options.input_noise * v));
   }
   const auto train_start = std::chrono::steady_clock::now();
-  std::vector<std::unique_ptr<regress::Regressor>> models;
-  for (int m = 0; m < options.ensemble; ++m) {
-    ro.seed = options.seed + m;
-    ASSIGN_OR_RETURN(std::unique_ptr<regress::Regressor> model,
-                     regress::Regressor::Train(
-                         regress::Embeddings(static_cast<int>(synthetic.size()), 0), synthetic,
-                         regress::Embeddings(0, 0), {}, ro, cancel));
-    models.push_back(std::move(model));
-  }
+  // The ensemble's models train in parallel, one torch thread each: their networks are small
+  // (batch 64), so a second intra-op thread adds little, and inside the server the three
+  // took 121-144 s one after the other on two threads, 41 s this way (docs/PERFORMANCE.md,
+  // session 23).
+  const int train_workers = std::min(threads, options.ensemble);
+  std::vector<std::unique_ptr<regress::Regressor>> models(options.ensemble);
+  std::vector<absl::Status> train_errors(options.ensemble);
+  std::atomic<int> trained{0};
+  render::ThreadPool(train_workers).ParallelFor(options.ensemble, [&](int m) {
+    regress::RegressorOptions mo = ro;
+    mo.seed = options.seed + m;
+    if (train_workers > 1) mo.num_threads = 1;
+    absl::StatusOr<std::unique_ptr<regress::Regressor>> model = regress::Regressor::Train(
+        regress::Embeddings(static_cast<int>(synthetic.size()), 0), synthetic,
+        regress::Embeddings(0, 0), {}, mo, cancel);
+    if (!model.ok()) {
+      train_errors[m] = model.status();
+      return;
+    }
+    models[m] = *std::move(model);
+    if (const int k = ++trained; progress) {
+      absl::MutexLock lock(&mu);
+      progress(absl::StrCat("label model: ", k, " of ", options.ensemble, " models trained"));
+    }
+  });
+  for (const absl::Status& st : train_errors) RETURN_IF_ERROR(st);
   rep.training_seconds = Seconds(train_start);
   if (report != nullptr) *report = rep;
   return std::unique_ptr<LandmarkLabelModel>(new LandmarkLabelModel(std::move(models)));

@@ -47,8 +47,8 @@ struct LandmarkLabelModelOptions {
   // Models trained on the same renders from different initialisations (seed, seed + 1, ...),
   // their weights averaged.
   int ensemble = 3;
-  // Renders in parallel (one detector each) and the training's torch threads; 0: one per
-  // core.
+  // Renders in parallel (one detector each), and models trained in parallel (one torch
+  // thread each; a single model uses all `threads`); 0: one per core.
   int threads = 0;
   absl::Status Validate() const;
 };
@@ -72,12 +72,12 @@ class LandmarkLabelModel {
   // `noise_iod`: 68 values (the calibration's) when options.input_noise > 0.
   // INVALID_ARGUMENT for bad options, view, texture or a rig that does not match the mesh;
   // FAILED_PRECONDITION when dlib finds the face in fewer than 100 renders; CANCELLED.
-  // `progress(done, total)` every 100 renders.
+  // `progress(message)` every 100 renders and after each model's training.
   static absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> Train(
       const head::HeadMesh& mesh, const rig::Rig& rig, const render::Texture& texture,
       const LabelModelView& view, const std::vector<double>& noise_iod,
       const LandmarkLabelModelOptions& options, const CancelToken* cancel = nullptr,
-      const std::function<void(int, int)>& progress = nullptr,
+      const std::function<void(const std::string&)>& progress = nullptr,
       LandmarkLabelModelReport* report = nullptr);
 
   // The 52 weights (ARKit order, in [0, 1]) for a frame's detected landmarks in its aligned

@@ -51,15 +51,18 @@ TEST_F(LandmarkLabelModelTest, ReadsTheJawOfRendersItHasNotSeen) {
   o.ensemble = 2;  // the averaging path too
   o.threads = 1;   // ctest runs two tests at once on 2 cores
   LandmarkLabelModelReport rep;
-  int progress_calls = 0;
+  std::vector<std::string> progress;
   auto model = LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o, nullptr,
-                                         [&](int, int) { ++progress_calls; }, &rep);
+                                         [&](const std::string& m) { progress.push_back(m); },
+                                         &rep);
   ASSERT_TRUE(model.ok()) << model.status();
   std::cout << "renders " << rep.render_seconds << " s, training " << rep.training_seconds
             << " s\n";
   EXPECT_EQ(rep.renders, 300);
   EXPECT_GE(rep.detected, 200);
-  EXPECT_GT(progress_calls, 0);
+  ASSERT_EQ(progress.size(), 5u);  // renders 100, 200, 300; then each model
+  EXPECT_EQ(progress[2], "label model: 300 of 300 renders detected");
+  EXPECT_EQ(progress[4], "label model: 2 of 2 models trained");
   EXPECT_NEAR(rep.distance_m, 0.6, 1e-9);  // no face size given
 
   auto test = RandomKnownFrames(80, 4242, o.yaw_max_deg, o.jaw_open_fraction);
@@ -100,6 +103,32 @@ TEST_F(LandmarkLabelModelTest, ReadsTheJawOfRendersItHasNotSeen) {
   regress::NormalizedLandmarks bad = regress::NormalizedLandmarks::Zero();
   bad(5, 0) = std::nanf("");
   EXPECT_EQ((*model)->Weights(bad).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// The ensemble's models train in parallel with two threads (one torch thread each): the same
+// models as one after the other on one thread, so a job's labels do not depend on it.
+TEST_F(LandmarkLabelModelTest, ParallelTrainingGivesTheSameModels) {
+  const render::Texture skin = FlatTexture(0.8f, 0.62f, 0.52f);
+  LandmarkLabelModelOptions o;
+  o.renders = 120;
+  o.steps = 150;
+  o.ensemble = 2;
+  o.threads = 1;
+  auto serial = LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o);
+  ASSERT_TRUE(serial.ok()) << serial.status();
+  o.threads = 2;
+  auto parallel = LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o);
+  ASSERT_TRUE(parallel.ok()) << parallel.status();
+  o.seed += 10;  // a different model, to show the comparison can tell models apart
+  auto other = LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o);
+  ASSERT_TRUE(other.ok()) << other.status();
+
+  regress::NormalizedLandmarks m = regress::NormalizedLandmarks::Zero();
+  for (int i = 0; i < m.rows(); ++i) m.row(i) << 0.3f + 0.005f * i, 0.2f + 0.008f * (i % 17);
+  auto a = (*serial)->Weights(m), b = (*parallel)->Weights(m), c = (*other)->Weights(m);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  EXPECT_EQ((*a - *b).cwiseAbs().maxCoeff(), 0.0f);
+  EXPECT_GT((*a - *c).cwiseAbs().maxCoeff(), 1e-4f);
 }
 
 // A black head shows no face: FAILED_PRECONDITION with the count, nothing trained.

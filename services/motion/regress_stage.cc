@@ -243,10 +243,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
               head->mesh, head->rig, texture, view,
               std::vector<double>(calibration->noise_iod.begin(), calibration->noise_iod.end()),
               lmo, ctx.cancel,
-              [&](int done, int total) {
-                ctx.Report(0.0, absl::StrCat("label model: ", done, " of ", total,
-                                             " renders detected"));
-              },
+              [&](const std::string& message) { ctx.Report(0.0, message); },
               &lr));
       pseudo_labels = "landmark model";
       label_model_report = {{"renders", lr.renders},
