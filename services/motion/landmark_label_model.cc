@@ -164,7 +164,6 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
   ro.stage1_steps = options.steps;
   ro.stage2_steps = 1;  // L is not used
   ro.stage3_steps = 0;
-  ro.seed = options.seed;
   ro.num_threads = options.threads;
   if (options.input_noise > 0) {
     for (double v : noise_iod) ro.landmark_input_noise_iod.push_back(std::min(1.0, options.input_noise * v));
