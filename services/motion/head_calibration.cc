@@ -18,16 +18,23 @@ namespace avatar {
 
 absl::Status HeadCalibrationOptions::Validate() const {
   if (renders < 0) return absl::InvalidArgumentError("HeadCalibrationOptions.renders must be >= 0");
-  if (!(yaw_max_deg > 0 && yaw_max_deg <= 80)) {
-    return absl::InvalidArgumentError("HeadCalibrationOptions.yaw_max_deg must be in (0, 80]");
-  }
-  if (!(jaw_open_fraction >= 0 && jaw_open_fraction <= 1)) {
-    return absl::InvalidArgumentError("HeadCalibrationOptions.jaw_open_fraction must be in [0, 1]");
-  }
+  RETURN_IF_ERROR(
+      ValidateKnownFrameSampler("HeadCalibrationOptions", yaw_max_deg, jaw_open_fraction));
   if (width < 64 || height < 64) {
     return absl::InvalidArgumentError("HeadCalibrationOptions: renders must be >= 64x64");
   }
   return fit.Validate();
+}
+
+absl::Status ValidateKnownFrameSampler(absl::string_view owner, double yaw_max_deg,
+                                       double jaw_open_fraction) {
+  if (!(yaw_max_deg > 0 && yaw_max_deg <= 80)) {
+    return absl::InvalidArgumentError(absl::StrCat(owner, ".yaw_max_deg must be in (0, 80]"));
+  }
+  if (!(jaw_open_fraction >= 0 && jaw_open_fraction <= 1)) {
+    return absl::InvalidArgumentError(absl::StrCat(owner, ".jaw_open_fraction must be in [0, 1]"));
+  }
+  return absl::OkStatus();
 }
 
 motion::FrameSolve FrameOfSample(const motion::RigSample& s) {

@@ -11,7 +11,9 @@
 #include <optional>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "common/face/face_analyzer.h"
 #include "common/face/face_template.h"
 #include "common/fit/marker_calibration.h"
@@ -50,6 +52,11 @@ motion::FrameSolve FrameOfSample(const motion::RigSample& sample);
 absl::StatusOr<std::vector<motion::FrameSolve>> RandomKnownFrames(int count, uint64_t seed,
                                                                   double yaw_max_deg,
                                                                   double jaw_open_fraction);
+
+// RandomKnownFrames' yaw_max_deg in (0, 80] and jaw_open_fraction in [0, 1], for the Validate()
+// of options that carry them; INVALID_ARGUMENT names them as `owner`.yaw_max_deg etc.
+absl::Status ValidateKnownFrameSampler(absl::string_view owner, double yaw_max_deg,
+                                       double jaw_open_fraction);
 
 // Lighting and outputs of the textured renders (colour only, flat-ish light on a blue-grey
 // background, like the GRID clips); motion_eval's synthetic clips use the same.

@@ -30,12 +30,8 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 
 absl::Status LandmarkLabelModelOptions::Validate() const {
   if (renders < 100) return absl::InvalidArgumentError("LandmarkLabelModelOptions.renders must be >= 100");
-  if (!(yaw_max_deg > 0 && yaw_max_deg <= 80)) {
-    return absl::InvalidArgumentError("LandmarkLabelModelOptions.yaw_max_deg must be in (0, 80]");
-  }
-  if (!(jaw_open_fraction >= 0 && jaw_open_fraction <= 1)) {
-    return absl::InvalidArgumentError("LandmarkLabelModelOptions.jaw_open_fraction must be in [0, 1]");
-  }
+  RETURN_IF_ERROR(
+      ValidateKnownFrameSampler("LandmarkLabelModelOptions", yaw_max_deg, jaw_open_fraction));
   if (!(input_noise >= 0 && input_noise <= 10)) {
     return absl::InvalidArgumentError("LandmarkLabelModelOptions.input_noise must be in [0, 10]");
   }

@@ -151,6 +151,9 @@ TEST_F(LandmarkLabelModelTest, RejectsBadInputAndStopsWhenCancelled) {
   EXPECT_EQ(LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o).status().code(),
             absl::StatusCode::kInvalidArgument);
   o = {};
+  o.yaw_max_deg = 90;
+  EXPECT_EQ(o.Validate().message(), "LandmarkLabelModelOptions.yaw_max_deg must be in (0, 80]");
+  o = {};
   o.ensemble = 0;
   EXPECT_EQ(LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o).status().code(),
             absl::StatusCode::kInvalidArgument);
