@@ -65,6 +65,19 @@ absl::Status RegressorOptions::Validate() const {
     return Invalid(absl::StrCat("real_landmark_input_noise_scale = ",
                                 real_landmark_input_noise_scale, " must be >= 0"));
   }
+  if (!std::isfinite(real_embedding_noise) || real_embedding_noise < 0) {
+    return Invalid(
+        absl::StrCat("real_embedding_noise = ", real_embedding_noise, " must be >= 0"));
+  }
+  if (!std::isfinite(real_interpolation_fraction) || real_interpolation_fraction < 0 ||
+      real_interpolation_fraction > 1) {
+    return Invalid(absl::StrCat("real_interpolation_fraction = ", real_interpolation_fraction,
+                                " must be in [0, 1]"));
+  }
+  if (real_interpolation_max_gap < 1) {
+    return Invalid(absl::StrCat("real_interpolation_max_gap = ", real_interpolation_max_gap,
+                                " must be >= 1"));
+  }
   if (absl::Status s = CheckRange(pitch_range_deg, "pitch_range_deg"); !s.ok()) return s;
   if (absl::Status s = CheckRange(yaw_range_deg, "yaw_range_deg"); !s.ok()) return s;
   if (absl::Status s = CheckRange(roll_range_deg, "roll_range_deg"); !s.ok()) return s;

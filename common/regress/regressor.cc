@@ -268,6 +268,17 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
       ++real_labelled;
     }
     LabelTensors(real_labels, options, &d.real_pose, &d.real_jaw, &d.real_expression, nullptr);
+    std::vector<int64_t> neighbours;
+    for (size_t i = 0; i + 1 < real.size(); ++i) {
+      const int gap = real[i + 1].frame - real[i].frame;
+      if (real[i].labelled && real[i + 1].labelled && real[i].frame >= 0 && gap >= 1 &&
+          gap <= options.real_interpolation_max_gap) {
+        neighbours.push_back(static_cast<int64_t>(i));
+        neighbours.push_back(static_cast<int64_t>(i + 1));
+      }
+    }
+    d.real_neighbours =
+        torch::tensor(neighbours, torch::kLong).view({-1, 2});
     d.real_e = real.empty() ? re : nets.Standardize(re, /*real=*/true);
     report = RunStages(nets, d, cancel, progress);
     for (auto& p : nets.landmark->parameters()) p.requires_grad_(false);

@@ -91,6 +91,23 @@ struct RegressorOptions {
   // MLPs to follow it as well. 0, or without landmark_input_noise_iod: the real rows keep
   // their landmarks.
   double real_landmark_input_noise_scale = 0;
+  // Stage 3 generalisation to the clip's frames it has no label for (held-out frames, frames
+  // whose fit failed). The real rows are few (a clip's frames) and weigh much, so stage 3
+  // can learn each frame by heart; these two put other training points around them. Both
+  // off by default: on two synthetic avatar clips (motion_rerun, docs/PERFORMANCE.md,
+  // session 24) each lowered the held-out frames' jawOpen error on one clip (0.077 ->
+  // 0.058-0.061) but raised it on the other, whose pseudo-labels were good enough that
+  // learning them by heart was the better answer (all frames 0.041 -> 0.049).
+  // Gaussian noise of this deviation, in standardised units, on the real rows' embedding
+  // columns (not the landmark columns, which have their own noise above). 0: none.
+  double real_embedding_noise = 0;
+  // This fraction of each stage-3 real batch is made of interpolations between two labelled
+  // neighbouring frames at most real_interpolation_max_gap frames apart (RealExample::frame):
+  // embedding, landmarks and pseudo-label all blended by one uniform factor, as a frame
+  // between the two would read (METHOD.md §7.2 interpolates synthetic samples the same
+  // way). 0: none; in [0, 1].
+  double real_interpolation_fraction = 0;
+  int real_interpolation_max_gap = 2;  // >= 1
   uint64_t seed = 1;
   int num_threads = 0;  // torch intra-op threads; 0 = all cores
   absl::Status Validate() const;
@@ -109,6 +126,12 @@ struct SyntheticExample {
 // SyntheticExample), which stage 3 fits with RegressorOptions::real_label_weight.
 struct RealExample {
   NormalizedLandmarks landmarks;
+  // The frame's time index, with which stage 3 finds neighbouring frames
+  // (RegressorOptions::real_interpolation_fraction): two consecutive examples of `real`
+  // whose indices rise by 1 to real_interpolation_max_gap are neighbours, so number each
+  // clip's frames in order and keep clips apart by more than the gap. -1: unknown (never
+  // interpolated).
+  int frame = -1;
   bool labelled = false;
   double pitch_deg = 0, yaw_deg = 0, roll_deg = 0;  // when labelled
   Eigen::VectorXf weights;                           // when labelled: kNumControls, in [0, 1]

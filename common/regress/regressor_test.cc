@@ -927,6 +927,110 @@ TEST_F(NoisyDetectorToy, NoiseOnTheRealRowsKeepsStage3FromLearningTheFitsJitter)
   EXPECT_LT(noised, 0.8 * kept);
 }
 
+// A clip of a real domain (the synthetic embedding map shifted and mixed, as in
+// PseudoLabelsOnRealFramesBridgeADomainGap): smooth pose and jaw curves over time, every
+// tenth frame held out of training, the others pseudo-labelled with noise (frame numbers
+// 0..99, so neighbours across a held-out frame are 2 apart).
+class RealClipToy : public ::testing::Test {
+ protected:
+  static constexpr int kFrames = 100, kEvery = 10;
+  void SetUp() override {
+    problem_.Draw(1500, toy::Sampling(), &syn_e_, &syn_);
+    const int dim = problem_.embedding_dim();
+    Eigen::RowVectorXf offset(dim);
+    for (int c = 0; c < dim; ++c) offset[c] = 0.5f * g_(rng_);
+    std::vector<int> perm(dim);
+    for (int c = 0; c < dim; ++c) perm[c] = c;
+    std::shuffle(perm.begin(), perm.end(), rng_);
+    std::vector<SyntheticExample> clip(kFrames);
+    Embeddings clip_e(kFrames, dim);
+    for (int t = 0; t < kFrames; ++t) {
+      SyntheticExample& ex = clip[t];
+      const double u = t / static_cast<double>(kFrames);
+      ex.pitch_deg = 8 * std::sin(2 * M_PI * 1.3 * u);
+      ex.yaw_deg = 35 * std::sin(2 * M_PI * 0.9 * u + 0.4);
+      ex.roll_deg = 5 * std::sin(2 * M_PI * 0.7 * u);
+      ex.weights = Eigen::VectorXf::Zero(kNumControls);
+      ex.weights[JawControls()[3]] = static_cast<float>(0.5 + 0.45 * std::sin(2 * M_PI * 4.1 * u));
+      ex.weights[5] = static_cast<float>(0.3 + 0.3 * std::sin(2 * M_PI * 2.3 * u + 1));
+      ex.landmarks = problem_.Landmarks(ex);
+      const Eigen::RowVectorXf e = problem_.Embed(ex);
+      for (int c = 0; c < dim; ++c) clip_e(t, c) = 0.2f * e[c] + 0.8f * e[perm[c]] + offset[c];
+    }
+    all_e_ = clip_e;
+    real_e_.resize(0, dim);
+    for (int t = 0; t < kFrames; ++t) {
+      if (t % kEvery == kEvery / 2) continue;  // held out, as the regress stage does
+      RealExample r;
+      r.landmarks = clip[t].landmarks;
+      r.frame = t;
+      r.labelled = true;
+      r.pitch_deg = clip[t].pitch_deg + g_(rng_);
+      r.yaw_deg = clip[t].yaw_deg + g_(rng_);
+      r.roll_deg = clip[t].roll_deg + g_(rng_);
+      r.weights = (clip[t].weights + 0.02f * Eigen::VectorXf::NullaryExpr(
+                                                 kNumControls, [&] { return g_(rng_); }))
+                      .cwiseMax(0.f)
+                      .cwiseMin(1.f);
+      real_e_.conservativeResize(real_e_.rows() + 1, dim);
+      real_e_.row(real_e_.rows() - 1) = clip_e.row(t);
+      real_.push_back(r);
+    }
+    options_ = SmallOptions();
+    options_.stage3_steps = 600;
+    options_.real_label_weight = 50;
+    options_.standardize_real_separately = true;
+  }
+
+  toy::ToyProblem problem_;
+  std::mt19937 rng_{5};
+  std::normal_distribution<float> g_{0, 1};
+  Embeddings syn_e_, real_e_, all_e_;
+  std::vector<SyntheticExample> syn_;
+  std::vector<RealExample> real_;
+  RegressorOptions options_;
+};
+
+// Without neighbours (unknown frames, or gaps over real_interpolation_max_gap) the
+// interpolation option changes nothing, bit for bit, and neither does a zero embedding
+// noise: earlier models and figures are reproduced. With neighbours, or with noise, the
+// model changes.
+TEST_F(RealClipToy, TheGeneralisationOptionsChangeNothingWhenTheyHaveNothingToDo) {
+  RegressorOptions o = options_;
+  o.stage1_steps = 200;
+  o.stage2_steps = 100;
+  o.stage3_steps = 100;
+  auto plain = Regressor::Train(syn_e_, syn_, real_e_, real_, o);
+  std::vector<RealExample> unknown = real_;
+  for (RealExample& r : unknown) r.frame = -1;
+  o.real_interpolation_fraction = 0.5;
+  auto no_frames = Regressor::Train(syn_e_, syn_, real_e_, unknown, o);
+  std::vector<RealExample> apart = real_;
+  for (size_t i = 0; i < apart.size(); ++i) apart[i].frame = static_cast<int>(3 * i);
+  o.real_interpolation_max_gap = 2;
+  auto far = Regressor::Train(syn_e_, syn_, real_e_, apart, o);
+  auto near = Regressor::Train(syn_e_, syn_, real_e_, real_, o);
+  o.real_interpolation_fraction = 0;
+  o.real_embedding_noise = 0.5;
+  auto noisy = Regressor::Train(syn_e_, syn_, real_e_, real_, o);
+  ASSERT_TRUE(plain.ok() && no_frames.ok() && far.ok() && near.ok() && noisy.ok());
+  const std::vector<Prediction> p0 = *(*plain)->Predict(all_e_);
+  const std::vector<Prediction> p1 = *(*no_frames)->Predict(all_e_);
+  const std::vector<Prediction> p2 = *(*far)->Predict(all_e_);
+  const std::vector<Prediction> p3 = *(*near)->Predict(all_e_);
+  const std::vector<Prediction> p4 = *(*noisy)->Predict(all_e_);
+  double blended = 0, noised = 0;
+  for (int t = 0; t < kFrames; ++t) {
+    EXPECT_EQ(p0[t].weights, p1[t].weights) << t;
+    EXPECT_EQ(p0[t].weights, p2[t].weights) << t;
+    EXPECT_EQ(p0[t].yaw_deg, p1[t].yaw_deg) << t;
+    blended += (p0[t].weights - p3[t].weights).cwiseAbs().sum();
+    noised += (p0[t].weights - p4[t].weights).cwiseAbs().sum();
+  }
+  EXPECT_GT(blended, 0);
+  EXPECT_GT(noised, 0);
+}
+
 TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
   EXPECT_TRUE(RegressorOptions().Validate().ok());
   struct Case {
@@ -952,6 +1056,12 @@ TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
       {[](RegressorOptions& o) { o.weight_output_margin = -0.1; }, "weight_output_margin = -0.1"},
       {[](RegressorOptions& o) { o.real_landmark_input_noise_scale = -1; },
        "real_landmark_input_noise_scale = -1 must be >= 0"},
+      {[](RegressorOptions& o) { o.real_embedding_noise = -0.5; },
+       "real_embedding_noise = -0.5 must be >= 0"},
+      {[](RegressorOptions& o) { o.real_interpolation_fraction = 1.5; },
+       "real_interpolation_fraction = 1.5 must be in [0, 1]"},
+      {[](RegressorOptions& o) { o.real_interpolation_max_gap = 0; },
+       "real_interpolation_max_gap = 0 must be >= 1"},
       {[](RegressorOptions& o) { o.landmark_input_noise_iod.assign(68, 0.01); },
        "landmark_input_noise_iod needs landmark_inputs"},
       {[](RegressorOptions& o) {

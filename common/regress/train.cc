@@ -124,6 +124,66 @@ class Runner {
     return rows;
   }
 
+  // Real rows i for stage 3: Rows() with the real landmark noise, and the embedding
+  // columns' noise (RegressorOptions::real_embedding_noise).
+  torch::Tensor RealRows(const torch::Tensor& i) {
+    torch::Tensor rows = Rows(d_.real_e, d_.real_input_noise, i);
+    AddEmbeddingNoise(rows);
+    return rows;
+  }
+  void AddEmbeddingNoise(torch::Tensor& rows) {
+    if (o_.real_embedding_noise <= 0) return;
+    const int64_t cols = rows.size(1) - nets_.LandmarkColumns();
+    if (cols <= 0) return;
+    rows.narrow(1, 0, cols).add_(
+        torch::randn({rows.size(0), cols}, gen_, rows.options()) * o_.real_embedding_noise);
+  }
+
+  // A stage-3 real batch: sampled rows, then (real_interpolation_fraction of the batch)
+  // blends of neighbouring labelled frames, each pair by one uniform factor t.
+  struct RealBatch {
+    torch::Tensor e, m, pose, jaw, expression, labelled;
+  };
+  RealBatch SampleReal() {
+    const int64_t pairs = d_.real_neighbours.defined() ? d_.real_neighbours.size(0) : 0;
+    const int64_t blended =
+        pairs == 0 ? 0
+                   : std::min<int64_t>(o_.batch_size,
+                                       std::llround(o_.real_interpolation_fraction * o_.batch_size));
+    RealBatch b;
+    const torch::Tensor k = torch::randint(0, d_.real_e.size(0), {o_.batch_size - blended}, gen_,
+                                           torch::TensorOptions().dtype(torch::kLong));
+    b.e = RealRows(k);
+    b.m = d_.real_m.index_select(0, k);
+    b.pose = d_.real_pose.index_select(0, k);
+    b.jaw = d_.real_jaw.index_select(0, k);
+    b.expression = d_.real_expression.index_select(0, k);
+    b.labelled = d_.real_labelled.index_select(0, k);
+    if (blended == 0) return b;
+    const torch::Tensor pick = d_.real_neighbours.index_select(
+        0, torch::randint(0, pairs, {blended}, gen_, torch::TensorOptions().dtype(torch::kLong)));
+    const torch::Tensor a = pick.select(1, 0).contiguous(), c = pick.select(1, 1).contiguous();
+    const torch::Tensor t = torch::rand({blended, 1}, gen_, d_.real_e.options());
+    auto blend = [&](const torch::Tensor& x) {
+      return x.index_select(0, a) * (1 - t) + x.index_select(0, c) * t;
+    };
+    // The landmark noise of the first frame of each pair (the two are neighbours).
+    torch::Tensor e = blend(d_.real_e);
+    if (d_.real_input_noise.defined()) {
+      const torch::Tensor sd = d_.real_input_noise.index_select(0, a);
+      e.narrow(1, e.size(1) - kLandmarkDim, kLandmarkDim)
+          .add_(torch::randn(sd.sizes(), gen_, sd.options()) * sd);
+    }
+    AddEmbeddingNoise(e);
+    b.e = torch::cat({b.e, e});
+    b.m = torch::cat({b.m, blend(d_.real_m)});
+    b.pose = torch::cat({b.pose, blend(d_.real_pose)});
+    b.jaw = torch::cat({b.jaw, blend(d_.real_jaw)});
+    b.expression = torch::cat({b.expression, blend(d_.real_expression)});
+    b.labelled = torch::cat({b.labelled, torch::ones({blended}, b.labelled.options())});
+    return b;
+  }
+
   // L_P, L_J, L_W of the synthetic rows i.
   Supervised SupervisedBatch(const torch::Tensor& i) {
     return SupervisedLosses(nets_, Rows(d_.synthetic_e, d_.synthetic_input_noise, i),
@@ -230,22 +290,19 @@ class Runner {
                 d_.synthetic_m.index_select(0, i), o_.landmark_delta);
       torch::Tensor loss = sup.pose + sup.jaw + sup.expression + hs;
       if (has_real) {
-        const torch::Tensor k = Sample(d_.real_e.size(0));
-        const torch::Tensor e = Rows(d_.real_e, d_.real_input_noise, k);
-        const torch::Tensor p = nets_.Pose(e);
-        const torch::Tensor j = nets_.Jaw(e, p);
-        const torch::Tensor w = nets_.Expression(e, p, j);
-        const torch::Tensor hr =
-            Hinge(nets_.Landmarks(p, j, w), d_.real_m.index_select(0, k), o_.landmark_delta);
+        const RealBatch b = SampleReal();
+        const torch::Tensor p = nets_.Pose(b.e);
+        const torch::Tensor j = nets_.Jaw(b.e, p);
+        const torch::Tensor w = nets_.Expression(b.e, p, j);
+        const torch::Tensor hr = Hinge(nets_.Landmarks(p, j, w), b.m, o_.landmark_delta);
         loss = loss + o_.real_landmark_weight * hr;
         real_hinge.Add(hr.item<double>());
         if (use_labels) {
           // L_P + L_J + L_W per row, masked to the labelled rows of the batch.
-          const torch::Tensor mask = d_.real_labelled.index_select(0, k);
-          const torch::Tensor per_row =
-              (p - d_.real_pose.index_select(0, k)).pow(2).sum(1) +
-              (j - d_.real_jaw.index_select(0, k)).pow(2).sum(1) +
-              (w - d_.real_expression.index_select(0, k)).pow(2).sum(1);
+          const torch::Tensor& mask = b.labelled;
+          const torch::Tensor per_row = (p - b.pose).pow(2).sum(1) +
+                                        (j - b.jaw).pow(2).sum(1) +
+                                        (w - b.expression).pow(2).sum(1);
           const torch::Tensor count = mask.sum();
           if (count.item<float>() > 0) {
             const torch::Tensor lr = (per_row * mask).sum() / count;

@@ -29,6 +29,9 @@ struct TrainingTensors {
   // Pseudo-labels of the real rows, as pose / jaw / expression; real_labelled [M] is 1 where
   // a row has one (0: its label rows are zeros and unused).
   torch::Tensor real_pose, real_jaw, real_expression, real_labelled;
+  // [P, 2] long: rows of real_e that are neighbouring labelled frames, for stage 3's
+  // interpolations (RegressorOptions::real_interpolation_fraction); undefined or P = 0: none.
+  torch::Tensor real_neighbours;
 };
 
 // Runs stages 1-3 on nets (built from options and holding the embedding statistics).

@@ -14,6 +14,7 @@
 //                [--regressor_reads_input_latent] [--standardize_real_separately]
 //                [--weight_output_margin=M] [--regressor_seed=S] [--landmark_inputs=B]
 //                [--landmark_input_noise=S] [--real_landmark_input_noise_scale=S]
+//                [--real_embedding_noise=S] [--real_interpolation_fraction=F]
 //                [--pseudo_labels=model|fit] [--label_model_noise=S]
 //                [--label_model_renders=N] [--label_model_seed=N] [--label_model_steps=N]
 //                [--label_model_ensemble=N]
@@ -88,6 +89,12 @@ ABSL_FLAG(int, label_model_ensemble, -1, "override LandmarkLabelModelOptions::en
 ABSL_FLAG(double, landmark_input_noise, -1,
           "override MotionStageOptions::regressor_landmark_input_noise (x the calibrated "
           "detector error on the synthetic rows' landmark inputs; 0 = exact)");
+ABSL_FLAG(double, real_embedding_noise, -1,
+          "override RegressorOptions::real_embedding_noise (stage 3's noise on the real rows' "
+          "embedding columns, standardised units)");
+ABSL_FLAG(double, real_interpolation_fraction, -1,
+          "override RegressorOptions::real_interpolation_fraction (stage 3's blends of "
+          "neighbouring labelled frames, fraction of the real batch)");
 ABSL_FLAG(double, real_landmark_input_noise_scale, -1,
           "override RegressorOptions::real_landmark_input_noise_scale (stage 3's noise on the "
           "real rows' landmark inputs, x the synthetic rows')");
@@ -242,6 +249,12 @@ absl::Status Run() {
     ro.weight_output_margin = absl::GetFlag(FLAGS_weight_output_margin);
   }
   ro.landmark_inputs = absl::GetFlag(FLAGS_landmark_inputs);
+  if (absl::GetFlag(FLAGS_real_embedding_noise) >= 0) {
+    ro.real_embedding_noise = absl::GetFlag(FLAGS_real_embedding_noise);
+  }
+  if (absl::GetFlag(FLAGS_real_interpolation_fraction) >= 0) {
+    ro.real_interpolation_fraction = absl::GetFlag(FLAGS_real_interpolation_fraction);
+  }
   if (absl::GetFlag(FLAGS_real_landmark_input_noise_scale) >= 0) {
     ro.real_landmark_input_noise_scale = absl::GetFlag(FLAGS_real_landmark_input_noise_scale);
   }

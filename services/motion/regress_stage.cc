@@ -266,10 +266,18 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   int held_out = 0, labelled = 0;
   std::vector<int> label_frames;
   std::vector<float> label_jaw_open;
+  // RealExample::frame: the frame numbers, each further video's shifted past the last one's
+  // by more than any interpolation gap, so frames of two videos are never neighbours.
+  int time_offset = 0, last_time = -1;
   for (size_t i = 0; i < frames.frames.size(); ++i) {
     RETURN_IF_ERROR(ctx.cancel ? ctx.cancel->Check() : absl::OkStatus());
     const AnalysedFrame& f = frames.frames[i];
     regress::RealExample ex;
+    if (i > 0 && f.video != frames.frames[i - 1].video) {
+      time_offset = last_time + 1 + ro.real_interpolation_max_gap - f.frame;
+    }
+    ex.frame = f.frame + time_offset;
+    last_time = ex.frame;
     // Every frame is solved (the fits warm-start from the previous frame), held out or not.
     if (labeller != nullptr) labeller->Label(f, &ex);
     if (IsRegressHeldOut(static_cast<int>(i), options.regress_holdout_every)) {
@@ -354,6 +362,8 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
                                     : options.regressor_landmark_input_noise},
        {"real_landmark_input_noise_scale",
         ro.landmark_input_noise_iod.empty() ? 0.0 : ro.real_landmark_input_noise_scale},
+       {"real_embedding_noise", ro.real_embedding_noise},
+       {"real_interpolation_fraction", ro.real_interpolation_fraction},
        {"chain_precision", model->is_int8() ? "int8" : "float"},
        {"real_standardization", r.real_standardized_separately ? "real frames' own" : "synthetic"},
        {"real_frames_held_out", held_out},
