@@ -204,9 +204,9 @@ absl::StatusOr<std::unique_ptr<Networks>> LoadNetworks(torch::serialize::InputAr
   if (absl::Status s = o.Validate(); !s.ok()) {
     return NotARegressor(absl::StrCat("bad stored options: ", s.message()));
   }
-  if (o.landmark_inputs && dim <= kLandmarkDim) {
-    return NotARegressor(absl::StrCat("embedding_dim ", dim,
-                                      " leaves no embedding columns besides the ", kLandmarkDim,
+  // Train allows an empty embedding with landmark_inputs (the landmarks alone).
+  if (o.landmark_inputs && dim < kLandmarkDim) {
+    return NotARegressor(absl::StrCat("embedding_dim ", dim, " is less than the ", kLandmarkDim,
                                       " landmark inputs"));
   }
   auto nets = std::make_unique<Networks>(o, dim);

@@ -65,6 +65,10 @@ absl::Status RegressorOptions::Validate() const {
     return Invalid(absl::StrCat("real_landmark_input_noise_scale = ",
                                 real_landmark_input_noise_scale, " must be >= 0"));
   }
+  if (shared_statistics_columns < 0) {
+    return Invalid(absl::StrCat("shared_statistics_columns = ", shared_statistics_columns,
+                                " must be >= 0"));
+  }
   if (!std::isfinite(real_embedding_noise) || real_embedding_noise < 0) {
     return Invalid(
         absl::StrCat("real_embedding_noise = ", real_embedding_noise, " must be >= 0"));

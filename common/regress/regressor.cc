@@ -189,6 +189,11 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
   RETURN_IF_ERROR(options.Validate());
   RETURN_IF_ERROR(
       CheckInputs(synthetic_embeddings, synthetic, real_embeddings, real, options.landmark_inputs));
+  if (options.shared_statistics_columns > synthetic_embeddings.cols()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Regressor::Train: shared_statistics_columns = ", options.shared_statistics_columns,
+        " is more than the embedding's ", synthetic_embeddings.cols(), " columns"));
+  }
   auto impl = std::make_unique<Impl>();
   impl->num_threads = options.num_threads;
   absl::StatusOr<TrainingReport> report = absl::InternalError("not run");
@@ -227,6 +232,13 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
       // face) varies by its noise alone, and scaling that up to unit variance made the
       // predictions jitter (docs/PERFORMANCE.md, session 13).
       nets.real_embedding_std = torch::maximum(real_sd, nets.embedding_std);
+      if (const int shared = options.shared_statistics_columns; shared > 0) {
+        const int64_t first = dim - landmark_columns - shared;
+        nets.real_embedding_mean.narrow(0, first, shared)
+            .copy_(nets.embedding_mean.narrow(0, first, shared));
+        nets.real_embedding_std.narrow(0, first, shared)
+            .copy_(nets.embedding_std.narrow(0, first, shared));
+      }
       if (landmark_columns > 0) {
         // The landmarks are in the same units in both domains (the marker calibration makes
         // them the same points), and the clip's mean landmarks are its average expression:

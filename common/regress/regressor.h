@@ -71,6 +71,11 @@ struct RegressorOptions {
   // >= 2 real examples (else the synthetic statistics serve both). Off: METHOD.md §9 has
   // one embedding space.
   bool standardize_real_separately = false;
+  // The last this many embedding columns are in the same units on both domains (another
+  // model's estimate from the landmarks, say): with standardize_real_separately the real
+  // rows keep the synthetic statistics on them, as on the landmark columns. At most the
+  // embedding's width (Train: INVALID_ARGUMENT). Training only; the statistics are stored.
+  int shared_statistics_columns = 0;
   // Each MLP input row is the embedding followed by the frame's 68 normalised landmarks
   // (136 columns: x0, y0, x1, ...): SyntheticExample::landmarks on synthetic rows, the
   // detector's RealExample::landmarks on real rows, and the detector's landmarks passed to
@@ -99,7 +104,8 @@ struct RegressorOptions {
   // 0.058-0.061) but raised it on the other, whose pseudo-labels were good enough that
   // learning them by heart was the better answer (all frames 0.041 -> 0.049).
   // Gaussian noise of this deviation, in standardised units, on the real rows' embedding
-  // columns (not the landmark columns, which have their own noise above). 0: none.
+  // columns (not the landmark columns, which have their own noise above, nor the
+  // shared_statistics_columns). 0: none.
   double real_embedding_noise = 0;
   // This fraction of each stage-3 real batch is made of interpolations between two labelled
   // neighbouring frames at most real_interpolation_max_gap frames apart (RealExample::frame):

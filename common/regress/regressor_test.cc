@@ -761,6 +761,74 @@ TEST(RegressorLandmarkInputTest, TheLandmarksAloneWithAnEmptyEmbedding) {
   // A row count that does not match the landmarks is refused.
   EXPECT_EQ((*model)->Predict(Embeddings(3, 0), LandmarksOf(test)).status().code(),
             absl::StatusCode::kInvalidArgument);
+  // It survives its bytes (the TrackMotion service stores such models).
+  absl::StatusOr<std::string> bytes = (*model)->ToBytes();
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  auto loaded = Regressor::FromBytes(*bytes, 1);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ((*loaded)->embedding_dim(), 0);
+  const std::vector<Prediction> q =
+      *(*loaded)->Predict(Embeddings(static_cast<int>(test.size()), 0), LandmarksOf(test));
+  for (size_t i = 0; i < test.size(); ++i) EXPECT_EQ(q[i].weights, (*p)[i].weights) << i;
+}
+
+// shared_statistics_columns: the last embedding columns carry a quantity in the same units
+// on both domains (here the jaw itself, as another model's estimate would). The real rows are
+// a clip whose jaw is open throughout, its embedding offset: standardised by the clip's own
+// statistics those columns lose the clip's mean (its average jaw); kept on the synthetic
+// statistics they read it.
+TEST(RegressorSharedColumnsTest, TheClipsMeanSurvivesInSharedColumns) {
+  toy::ToyProblem problem(64, /*noise=*/0.5);
+  Embeddings syn_e0, real_e0, test_e0;
+  std::vector<SyntheticExample> syn, real_truth, test;
+  problem.Draw(1500, toy::Sampling(), &syn_e0, &syn);
+  toy::Sampling open;
+  open.max_abs_yaw_deg = 20;
+  problem.Draw(400, open, &real_e0, &real_truth);
+  problem.Draw(200, open, &test_e0, &test);
+  const int jaw_open = JawControls()[3];
+  const auto with_jaw = [&](std::vector<SyntheticExample>* v, const Embeddings& e0, bool opened,
+                            Embeddings* e) {
+    e->resize(e0.rows(), e0.cols() + 1);
+    for (size_t i = 0; i < v->size(); ++i) {
+      SyntheticExample& x = (*v)[i];
+      if (opened) {
+        x.weights[jaw_open] = 0.6f + 0.4f * x.weights[jaw_open];
+        e->row(i).head(e0.cols()) = problem.Embed(x).array() + 0.7f;
+      } else {
+        e->row(i).head(e0.cols()) = e0.row(i);
+      }
+      (*e)(i, e0.cols()) = x.weights[jaw_open];
+    }
+  };
+  Embeddings syn_e, real_e, test_e;
+  with_jaw(&syn, syn_e0, false, &syn_e);
+  with_jaw(&real_truth, real_e0, true, &real_e);
+  with_jaw(&test, test_e0, true, &test_e);
+  RegressorOptions o = SmallOptions();
+  o.standardize_real_separately = true;
+  o.stage3_steps = 100;
+  const auto jaw_open_mae = [&](int shared) {
+    o.shared_statistics_columns = shared;
+    auto model = Regressor::Train(syn_e, syn, real_e, AsReal(real_truth), o);
+    EXPECT_TRUE(model.ok()) << model.status();
+    if (!model.ok()) return 1.0;
+    const std::vector<Prediction> p = *(*model)->Predict(test_e);
+    double mae = 0;
+    for (size_t i = 0; i < test.size(); ++i) {
+      mae += std::abs(p[i].weights[jaw_open] - test[i].weights[jaw_open]) / test.size();
+    }
+    return mae;
+  };
+  const double own = jaw_open_mae(0), shared = jaw_open_mae(1);
+  std::cout << "open-jaw clip: jawOpen MAE " << own << " with the jaw column on the clip's own "
+            << "statistics, " << shared << " on the synthetic ones\n";
+  // Measured: 0.549 on the clip's own statistics, 0.275 on the synthetic ones (the
+  // embedding's columns, on the clip's statistics, still read an average jaw).
+  EXPECT_LT(shared, 0.65 * own);
+  o.shared_statistics_columns = 66;
+  EXPECT_EQ(Regressor::Train(syn_e, syn, real_e, AsReal(real_truth), o).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 // With standardize_real_separately the real embedding columns lose the clip's mean, which
@@ -1056,6 +1124,8 @@ TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
       {[](RegressorOptions& o) { o.weight_output_margin = -0.1; }, "weight_output_margin = -0.1"},
       {[](RegressorOptions& o) { o.real_landmark_input_noise_scale = -1; },
        "real_landmark_input_noise_scale = -1 must be >= 0"},
+      {[](RegressorOptions& o) { o.shared_statistics_columns = -1; },
+       "shared_statistics_columns = -1 must be >= 0"},
       {[](RegressorOptions& o) { o.real_embedding_noise = -0.5; },
        "real_embedding_noise = -0.5 must be >= 0"},
       {[](RegressorOptions& o) { o.real_interpolation_fraction = 1.5; },

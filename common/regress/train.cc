@@ -133,7 +133,9 @@ class Runner {
   }
   void AddEmbeddingNoise(torch::Tensor& rows) {
     if (o_.real_embedding_noise <= 0) return;
-    const int64_t cols = rows.size(1) - nets_.LandmarkColumns();
+    // Not the columns in the same units on both domains (shared_statistics_columns), which,
+    // like the landmark columns, are no part of the domain gap.
+    const int64_t cols = rows.size(1) - nets_.LandmarkColumns() - o_.shared_statistics_columns;
     if (cols <= 0) return;
     rows.narrow(1, 0, cols).add_(
         torch::randn({rows.size(0), cols}, gen_, rows.options()) * o_.real_embedding_noise);

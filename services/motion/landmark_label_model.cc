@@ -198,14 +198,88 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::Train(
 
 absl::StatusOr<Eigen::VectorXf> LandmarkLabelModel::Weights(
     const regress::NormalizedLandmarks& landmarks) const {
-  Eigen::VectorXf sum = Eigen::VectorXf::Zero(motion::kNumWeights);
+  ASSIGN_OR_RETURN(Eigen::MatrixXf w, Weights(std::vector<regress::NormalizedLandmarks>{landmarks}));
+  return Eigen::VectorXf(w.row(0).transpose());
+}
+
+absl::StatusOr<Eigen::MatrixXf> LandmarkLabelModel::Weights(
+    const std::vector<regress::NormalizedLandmarks>& landmarks) const {
+  const int n = static_cast<int>(landmarks.size());
+  Eigen::MatrixXf sum = Eigen::MatrixXf::Zero(n, motion::kNumWeights);
   for (const std::unique_ptr<regress::Regressor>& m : models_) {
     ASSIGN_OR_RETURN(std::vector<regress::Prediction> p,
-                     m->Predict(regress::Embeddings(1, 0), {landmarks},
+                     m->Predict(regress::Embeddings(n, 0), landmarks,
                                 regress::Regressor::Domain::kSynthetic));
-    sum += p[0].weights;
+    for (int i = 0; i < n; ++i) sum.row(i) += p[i].weights.transpose();
   }
-  return Eigen::VectorXf(sum / static_cast<float>(models_.size()));
+  return Eigen::MatrixXf(sum / static_cast<float>(models_.size()));
+}
+
+namespace {
+constexpr char kLabelModelMagic[] = "avatar.label_model/1\n";
+}  // namespace
+
+absl::StatusOr<std::string> LandmarkLabelModel::ToBytes() const {
+  std::string out = absl::StrCat(kLabelModelMagic, models_.size(), "\n");
+  for (const std::unique_ptr<regress::Regressor>& m : models_) {
+    ASSIGN_OR_RETURN(std::string bytes, m->ToBytes());
+    absl::StrAppend(&out, bytes.size(), "\n", bytes);
+  }
+  return out;
+}
+
+absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::FromBytes(
+    const std::string& bytes, int num_threads) {
+  auto bad = [&](const std::string& why) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("label model (", bytes.size(), " bytes) is not readable: ", why));
+  };
+  const std::string magic = kLabelModelMagic;
+  if (bytes.compare(0, magic.size(), magic) != 0) return bad("no 'avatar.label_model/1' header");
+  size_t pos = magic.size();
+  // A decimal number ending in a newline at pos.
+  auto number = [&](size_t* value) {
+    const size_t end = bytes.find('\n', pos);
+    if (end == std::string::npos || end == pos || end - pos > 12) return false;
+    size_t v = 0;
+    for (size_t i = pos; i < end; ++i) {
+      if (bytes[i] < '0' || bytes[i] > '9') return false;
+      v = 10 * v + static_cast<size_t>(bytes[i] - '0');
+    }
+    *value = v;
+    pos = end + 1;
+    return true;
+  };
+  size_t count = 0;
+  if (!number(&count) || count < 1 || count > 16) return bad("bad member count");
+  std::vector<std::unique_ptr<regress::Regressor>> models;
+  for (size_t k = 0; k < count; ++k) {
+    size_t size = 0;
+    if (!number(&size) || size > bytes.size() - pos) return bad(absl::StrCat("member ", k, " is cut short"));
+    ASSIGN_OR_RETURN(std::unique_ptr<regress::Regressor> m,
+                     regress::Regressor::FromBytes(bytes.substr(pos, size), num_threads));
+    if (m->embedding_dim() != 0 || !m->reads_landmarks()) {
+      return bad(absl::StrCat("member ", k, " does not read the landmarks alone"));
+    }
+    models.push_back(std::move(m));
+    pos += size;
+  }
+  if (pos != bytes.size()) return bad("trailing bytes");
+  return std::unique_ptr<LandmarkLabelModel>(new LandmarkLabelModel(std::move(models)));
+}
+
+absl::StatusOr<regress::Embeddings> WithLabelModelWeights(
+    const LandmarkLabelModel& model, const regress::Embeddings& rows,
+    const std::vector<regress::NormalizedLandmarks>& landmarks) {
+  if (landmarks.size() != static_cast<size_t>(rows.rows())) {
+    return absl::InvalidArgumentError(absl::StrCat("WithLabelModelWeights: ", landmarks.size(),
+                                                   " landmark sets for ", rows.rows(), " rows"));
+  }
+  ASSIGN_OR_RETURN(Eigen::MatrixXf w, model.Weights(landmarks));
+  regress::Embeddings out(rows.rows(), rows.cols() + w.cols());
+  out.leftCols(rows.cols()) = rows;
+  out.rightCols(w.cols()) = w;
+  return out;
 }
 
 }  // namespace avatar

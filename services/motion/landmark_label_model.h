@@ -83,12 +83,29 @@ class LandmarkLabelModel {
   // The 52 weights (ARKit order, in [0, 1]) for a frame's detected landmarks in its aligned
   // crop (regress_data.h, CropLandmarks). INVALID_ARGUMENT for non-finite landmarks.
   absl::StatusOr<Eigen::VectorXf> Weights(const regress::NormalizedLandmarks& landmarks) const;
+  // The same for many frames at once: one row of 52 weights per entry.
+  absl::StatusOr<Eigen::MatrixXf> Weights(
+      const std::vector<regress::NormalizedLandmarks>& landmarks) const;
+
+  // The ensemble as bytes (a header, then each member's Regressor::ToBytes), and back;
+  // INVALID_ARGUMENT for bytes that are not a label model.
+  absl::StatusOr<std::string> ToBytes() const;
+  static absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> FromBytes(const std::string& bytes,
+                                                                       int num_threads = 1);
 
  private:
   explicit LandmarkLabelModel(std::vector<std::unique_ptr<regress::Regressor>> models)
       : models_(std::move(models)) {}
   std::vector<std::unique_ptr<regress::Regressor>> models_;
 };
+
+// `rows` with the label model's 52 weights for each row's landmarks appended as columns:
+// the regressor's input when it reads its teacher's answer
+// (MotionStageOptions::regressor_reads_label_model). INVALID_ARGUMENT unless there is one
+// landmark set per row.
+absl::StatusOr<regress::Embeddings> WithLabelModelWeights(
+    const LandmarkLabelModel& model, const regress::Embeddings& rows,
+    const std::vector<regress::NormalizedLandmarks>& landmarks);
 
 }  // namespace avatar
 

@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 
 #include "common/fit/template_rig_test_base.h"
+#include "common/motion/performance.h"
 #include "common/rig/arkit.h"
+#include "common/util/status_macros.h"
 #include "services/motion/head_calibration.h"
 #include "services/motion/motion_head.h"
 #include "services/motion/regress_data.h"
@@ -38,6 +40,17 @@ class LandmarkLabelModelTest : public fit::testing::TemplateRigTest {
     v.height = 240;
     return v;
   }();
+
+  // dlib on a render of the head at frame f's pose and weights (nullopt: no face found).
+  absl::StatusOr<std::optional<TexturedHeadDetector::Detection>> DetectFrame(
+      TexturedHeadDetector& detector, const motion::FrameSolve& f, Eigen::VectorXf* weights) {
+    weights->resize(motion::kNumWeights);
+    for (int k = 0; k < motion::kNumWeights; ++k) (*weights)[k] = f.weights[k];
+    Eigen::Matrix3Xf positions;
+    RETURN_IF_ERROR(rig::EvaluateRig(*rig_, *weights, &positions));
+    return detector.Detect(positions, render::Camera::FromFov(view_.width, view_.height,
+                                                              view_.fov_x_deg, CameraFromPose(f)));
+  }
 };
 
 // A flat skin-coloured head: dlib finds the face in the shading of the geometry, and the
@@ -71,14 +84,9 @@ TEST_F(LandmarkLabelModelTest, ReadsTheJawOfRendersItHasNotSeen) {
   ASSERT_TRUE(detector.ok()) << detector.status();
   double model_mae = 0, mean_mae = 0, truth_mean = 0;
   std::vector<std::pair<double, double>> pairs;  // truth, model
-  Eigen::Matrix3Xf positions;
   for (const motion::FrameSolve& f : *test) {
-    Eigen::VectorXf w(motion::kNumWeights);
-    for (int k = 0; k < motion::kNumWeights; ++k) w[k] = f.weights[k];
-    ASSERT_TRUE(rig::EvaluateRig(*rig_, w, &positions).ok());
-    auto d = (*detector)->Detect(positions, render::Camera::FromFov(view_.width, view_.height,
-                                                                     view_.fov_x_deg,
-                                                                     CameraFromPose(f)));
+    Eigen::VectorXf w;
+    auto d = DetectFrame(**detector, f, &w);
     ASSERT_TRUE(d.ok()) << d.status();
     if (!d->has_value()) continue;
     auto got = (*model)->Weights(CropLandmarks((*d)->landmarks, (*d)->image_from_crop, 64));
@@ -129,6 +137,68 @@ TEST_F(LandmarkLabelModelTest, ParallelTrainingGivesTheSameModels) {
   ASSERT_TRUE(a.ok() && b.ok() && c.ok());
   EXPECT_EQ((*a - *b).cwiseAbs().maxCoeff(), 0.0f);
   EXPECT_GT((*a - *c).cwiseAbs().maxCoeff(), 1e-4f);
+}
+
+// The stored model (the regress stage keeps it for the solve stage when the regressor reads
+// its weights) reads as the trained one did, one frame or many at once; bytes that are not
+// a label model, or are cut short, are INVALID_ARGUMENT.
+TEST_F(LandmarkLabelModelTest, BytesRoundTripAndBatchesReadTheSame) {
+  const render::Texture skin = FlatTexture(0.8f, 0.62f, 0.52f);
+  LandmarkLabelModelOptions o;
+  o.renders = 120;
+  o.steps = 100;
+  o.ensemble = 2;
+  auto model = LandmarkLabelModel::Train(*mesh_, *rig_, skin, view_, noise_, o);
+  ASSERT_TRUE(model.ok()) << model.status();
+  absl::StatusOr<std::string> bytes = (*model)->ToBytes();
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  auto loaded = LandmarkLabelModel::FromBytes(*bytes);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  // dlib's landmarks on renders at known expressions.
+  auto known = RandomKnownFrames(12, 99, o.yaw_max_deg, o.jaw_open_fraction);
+  ASSERT_TRUE(known.ok()) << known.status();
+  auto detector = TexturedHeadDetector::Create(*mesh_, skin);
+  ASSERT_TRUE(detector.ok()) << detector.status();
+  std::vector<regress::NormalizedLandmarks> frames;
+  for (const motion::FrameSolve& f : *known) {
+    Eigen::VectorXf w;
+    auto d = DetectFrame(**detector, f, &w);
+    ASSERT_TRUE(d.ok()) << d.status();  // (a missed face is ok(nullopt))
+    if (d->has_value()) {
+      frames.push_back(CropLandmarks((*d)->landmarks, (*d)->image_from_crop, 64));
+    }
+  }
+  ASSERT_GE(frames.size(), 3u);
+  const int n = static_cast<int>(frames.size());
+  absl::StatusOr<Eigen::MatrixXf> batch = (*loaded)->Weights(frames);
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  ASSERT_EQ(batch->rows(), n);
+  ASSERT_EQ(batch->cols(), motion::kNumWeights);
+  double spread = 0;
+  for (int f = 0; f < n; ++f) {
+    absl::StatusOr<Eigen::VectorXf> one = (*model)->Weights(frames[f]);
+    ASSERT_TRUE(one.ok());
+    EXPECT_LT((batch->row(f).transpose() - *one).cwiseAbs().maxCoeff(), 1e-6f) << f;
+    spread += (batch->row(f) - batch->row(0)).cwiseAbs().sum();
+  }
+  EXPECT_GT(spread, 0);  // the frames are read apart: the comparison can fail
+  // Appended as columns after a regressor's rows.
+  frames.resize(3);
+  *batch = Eigen::MatrixXf(batch->topRows(3));
+  regress::Embeddings rows = regress::Embeddings::Constant(3, 4, 7.f);
+  absl::StatusOr<regress::Embeddings> with = WithLabelModelWeights(**loaded, rows, frames);
+  ASSERT_TRUE(with.ok()) << with.status();
+  EXPECT_EQ(with->cols(), 4 + motion::kNumWeights);
+  EXPECT_EQ(with->leftCols(4), rows);
+  EXPECT_LT((Eigen::MatrixXf(with->rightCols(motion::kNumWeights)) - *batch).cwiseAbs().maxCoeff(),
+            1e-6f);
+  EXPECT_EQ(WithLabelModelWeights(**loaded, rows, {frames[0]}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  for (const std::string& junk :
+       {std::string("not a model"), bytes->substr(0, bytes->size() / 2), *bytes + "x"}) {
+    auto bad = LandmarkLabelModel::FromBytes(junk);
+    EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument) << junk.size();
+  }
 }
 
 // A black head shows no face: FAILED_PRECONDITION with the count, nothing trained.

@@ -15,6 +15,7 @@
 //                [--weight_output_margin=M] [--regressor_seed=S] [--landmark_inputs=B]
 //                [--landmark_input_noise=S] [--real_landmark_input_noise_scale=S]
 //                [--real_embedding_noise=S] [--real_interpolation_fraction=F]
+//                [--regressor_reads_label_model=0|1]
 //                [--pseudo_labels=model|fit] [--label_model_noise=S]
 //                [--label_model_renders=N] [--label_model_seed=N] [--label_model_steps=N]
 //                [--label_model_ensemble=N]
@@ -89,6 +90,9 @@ ABSL_FLAG(int, label_model_ensemble, -1, "override LandmarkLabelModelOptions::en
 ABSL_FLAG(double, landmark_input_noise, -1,
           "override MotionStageOptions::regressor_landmark_input_noise (x the calibrated "
           "detector error on the synthetic rows' landmark inputs; 0 = exact)");
+ABSL_FLAG(int, regressor_reads_label_model, -1,
+          "1: the regressor reads the label model's weights beside the embedding "
+          "(MotionStageOptions::regressor_reads_label_model), 0: not; < 0 keeps the default");
 ABSL_FLAG(double, real_embedding_noise, -1,
           "override RegressorOptions::real_embedding_noise (stage 3's noise on the real rows' "
           "embedding columns, standardised units)");
@@ -171,7 +175,8 @@ Eigen::VectorXd RidgeR2(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y) {
 // the files they are stored in.
 constexpr std::pair<const char*, const char*> kRegressCalibrations[] = {
     {"marker_calibration", "marker_calibration.txt"},
-    {"int8_calibration", "int8_calibration.json"}};
+    {"int8_calibration", "int8_calibration.json"},
+    {"label_model", "label_model.bin"}};
 
 Eigen::MatrixXd Standardised(const regress::Embeddings& e) {
   Eigen::MatrixXd x = e.cast<double>();
@@ -249,6 +254,9 @@ absl::Status Run() {
     ro.weight_output_margin = absl::GetFlag(FLAGS_weight_output_margin);
   }
   ro.landmark_inputs = absl::GetFlag(FLAGS_landmark_inputs);
+  if (absl::GetFlag(FLAGS_regressor_reads_label_model) >= 0) {
+    options.regressor_reads_label_model = absl::GetFlag(FLAGS_regressor_reads_label_model) > 0;
+  }
   if (absl::GetFlag(FLAGS_real_embedding_noise) >= 0) {
     ro.real_embedding_noise = absl::GetFlag(FLAGS_real_embedding_noise);
   }

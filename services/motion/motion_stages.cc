@@ -247,7 +247,15 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
   ASSIGN_OR_RETURN(std::string regressor_key, ctx.Input("regress.model"));
   ASSIGN_OR_RETURN(std::string regressor_bytes, ctx.store->Get(regressor_key));
   ASSIGN_OR_RETURN(auto regressor, regress::Regressor::FromBytes(regressor_bytes, options.regressor.num_threads));
-  ASSIGN_OR_RETURN(const EmbeddingKind kind, EmbeddingKindOf(regressor->embedding_dim(), *seg_model));
+  // The label model whose weights the regressor reads beside the embedding, when it does.
+  std::unique_ptr<LandmarkLabelModel> label_model;
+  if (auto key = ctx.Input("regress.label_model"); key.ok()) {
+    ASSIGN_OR_RETURN(std::string bytes, ctx.store->Get(*key));
+    ASSIGN_OR_RETURN(label_model, LandmarkLabelModel::FromBytes(bytes, options.regressor.num_threads));
+  }
+  const int label_columns = label_model != nullptr ? motion::kNumWeights : 0;
+  ASSIGN_OR_RETURN(const EmbeddingKind kind,
+                   EmbeddingKindOf(regressor->embedding_dim() - label_columns, *seg_model));
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
   // The regressor's landmarks are in the definition its labels used (the regress stage's
   // marker calibration, when it ran one): place the head against the same markers.
@@ -288,12 +296,16 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     // The detector's landmarks in each crop, read when the regressor was trained on them
     // (RegressorOptions::landmark_inputs; the regress stage's real rows have the same).
     std::vector<regress::NormalizedLandmarks> landmarks;
-    if (regressor->reads_landmarks()) {
+    if (regressor->reads_landmarks() || label_model != nullptr) {
       for (size_t k = i; k < end; ++k) {
         const AnalysedFrame& f = frames.frames[k];
         landmarks.push_back(CropLandmarks(f.landmarks, f.image_from_crop, crops[k].cols));
       }
     }
+    if (label_model != nullptr) {
+      ASSIGN_OR_RETURN(e, WithLabelModelWeights(*label_model, e, landmarks));
+    }
+    if (!regressor->reads_landmarks()) landmarks.clear();
     ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e, landmarks));
     chain_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     predictions.insert(predictions.end(), p.begin(), p.end());
@@ -337,6 +349,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"chain_streams", streams},
                      {"chain_precision", seg_model->is_int8() ? "int8" : "float"},
                      {"regressor_reads_landmarks", regressor->reads_landmarks()},
+                     {"regressor_reads_label_model", label_model != nullptr},
                      {"model_resolution", res},
                      {"marker_calibration", {{"applied", !calibration.IsZero()}}}});
 }

@@ -127,6 +127,17 @@ struct MotionStageOptions {
   enum class PseudoLabels { kLandmarkFit, kLandmarkModel };
   PseudoLabels regressor_pseudo_labels = PseudoLabels::kLandmarkModel;
   LandmarkLabelModelOptions label_model;
+  // With the learned pseudo-label model (kLandmarkModel): P, J and W also read its 52 weights
+  // for the frame's landmarks (on synthetic rows, for their calibrated landmark labels;
+  // RegressorOptions::shared_statistics_columns keeps them on the synthetic statistics), and
+  // the model is stored with the regressor (regress/label_model.bin) for the solve stage.
+  // Without them the regressor learnt its trained frames' labels by heart and read the jaw
+  // of the frames it never saw 1.3-1.7x worse than those labels. On two avatar clips, seeds
+  // 1-3, jawOpen MAE 0.0411-0.0447 / 0.0487-0.0528 -> 0.0389-0.0406 / 0.0463-0.0514, the
+  // held-out frames' 0.058-0.077 -> 0.040-0.062, and a real clip's held-out landmark error
+  // 0.0598 -> 0.0575 IOD (docs/PERFORMANCE.md, session 24). false: the embedding and the
+  // landmarks alone.
+  bool regressor_reads_label_model = true;
   // The regressor reads [E(D_S(E(I))), E(I)] instead of METHOD.md §9's E(D_S(E(I))) alone
   // (the chain computes E(I) anyway; the solve reads the kind off the trained regressor).
   // The swap's embedding hardly carries the jaw (R² 0.25 on synthetic samples, the single

@@ -15,6 +15,7 @@
 #include "absl/strings/str_format.h"
 #include "common/deepfake/model.h"
 #include "common/fit/expression_fit.h"
+#include "common/motion/performance.h"
 #include "common/motion/segset_dataset.h"
 #include "common/rig/arkit.h"
 #include "common/util/status_macros.h"
@@ -320,6 +321,17 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
                    EmbedWithProgress(*model, real_crops, kind, streams, ctx, 0.20, 0.30,
                                      "video frames"));
 
+  // The label model's weights as inputs beside the embedding.
+  const bool reads_label_model = options.regressor_reads_label_model && label_model != nullptr;
+  if (reads_label_model) {
+    std::vector<regress::NormalizedLandmarks> synth_m, real_m;
+    for (const regress::SyntheticExample& s : synth) synth_m.push_back(s.landmarks);
+    for (const regress::RealExample& r : real) real_m.push_back(r.landmarks);
+    ASSIGN_OR_RETURN(synth_e, WithLabelModelWeights(*label_model, synth_e, synth_m));
+    ASSIGN_OR_RETURN(real_e, WithLabelModelWeights(*label_model, real_e, real_m));
+    ro.shared_statistics_columns = motion::kNumWeights;
+  }
+
   auto progress = [&](double f, const std::string& m) { ctx.Report(0.30 + 0.68 * f, m); };
   ASSIGN_OR_RETURN(auto regressor,
                    regress::Regressor::Train(synth_e, synth, real_e, real, ro, ctx.cancel, progress));
@@ -328,6 +340,12 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   const std::string key = ctx.output_prefix() + "regressor.pt";
   RETURN_IF_ERROR(ctx.store->Put(key, bytes).status());
   RETURN_IF_ERROR(PutMarkerCalibration(ctx, *calibration, &result));
+  if (reads_label_model) {
+    ASSIGN_OR_RETURN(std::string label_bytes, label_model->ToBytes());
+    const std::string label_key = ctx.output_prefix() + "label_model.bin";
+    RETURN_IF_ERROR(ctx.store->Put(label_key, label_bytes).status());
+    result.outputs["label_model"] = label_key;
+  }
   if (!int8_calibration.empty()) {
     const std::string int8_key = ctx.output_prefix() + "int8_calibration.json";
     RETURN_IF_ERROR(ctx.store->Put(int8_key, int8_calibration).status());
@@ -362,6 +380,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
                                     : options.regressor_landmark_input_noise},
        {"real_landmark_input_noise_scale",
         ro.landmark_input_noise_iod.empty() ? 0.0 : ro.real_landmark_input_noise_scale},
+       {"reads_label_model", reads_label_model},
        {"real_embedding_noise", ro.real_embedding_noise},
        {"real_interpolation_fraction", ro.real_interpolation_fraction},
        {"chain_precision", model->is_int8() ? "int8" : "float"},

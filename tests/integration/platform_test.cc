@@ -165,6 +165,10 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   EXPECT_EQ(rreport["pseudo_labels"], "landmark model") << rreport.dump();
   EXPECT_EQ(rreport["label_model"]["renders"], 100) << rreport.dump();
   EXPECT_GT(rreport["label_model"]["detected"].get<int>(), 0) << rreport.dump();
+  // P, J and W read that model's weights too: it is stored with the regressor, and the
+  // solve stage reads it.
+  EXPECT_EQ(rreport["reads_label_model"], true) << rreport.dump();
+  EXPECT_EQ(rsolve["regressor_reads_label_model"], true) << rsolve.dump();
   EXPECT_GT(rsolve["frames_with_face"].get<int>(), 0);
 }
 
