@@ -7,6 +7,7 @@
 #include <optional>
 #include <thread>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "common/motion/performance.h"
@@ -238,23 +239,20 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::FromByte
   if (bytes.compare(0, magic.size(), magic) != 0) return bad("no 'avatar.label_model/1' header");
   size_t pos = magic.size();
   // A decimal number ending in a newline at pos.
-  auto number = [&](size_t* value) {
+  auto number = [&](uint64_t* value) {
     const size_t end = bytes.find('\n', pos);
-    if (end == std::string::npos || end == pos || end - pos > 12) return false;
-    size_t v = 0;
-    for (size_t i = pos; i < end; ++i) {
-      if (bytes[i] < '0' || bytes[i] > '9') return false;
-      v = 10 * v + static_cast<size_t>(bytes[i] - '0');
+    if (end == std::string::npos ||
+        !absl::SimpleAtoi(absl::string_view(bytes).substr(pos, end - pos), value)) {
+      return false;
     }
-    *value = v;
     pos = end + 1;
     return true;
   };
-  size_t count = 0;
+  uint64_t count = 0;
   if (!number(&count) || count < 1 || count > 16) return bad("bad member count");
   std::vector<std::unique_ptr<regress::Regressor>> models;
-  for (size_t k = 0; k < count; ++k) {
-    size_t size = 0;
+  for (uint64_t k = 0; k < count; ++k) {
+    uint64_t size = 0;
     if (!number(&size) || size > bytes.size() - pos) return bad(absl::StrCat("member ", k, " is cut short"));
     ASSIGN_OR_RETURN(std::unique_ptr<regress::Regressor> m,
                      regress::Regressor::FromBytes(bytes.substr(pos, size), num_threads));
