@@ -105,8 +105,8 @@ std::vector<CommandDef> Commands() {
        "track VIDEO [--avatar ID] [-o performance.glb] [--solver S] [--extract_fps F] "
        "[--synthetic_samples N] [--train_steps N] [--regressor_steps N] [--smooth SIGMA_FRAMES]\n"
        "       [--marker_calibration_renders N] [--inverse_rendering_landmark_weight W]\n"
-       "       [--regressor_precision float|int8] [--label_model_renders N] [--detach]\n"
-       "       [--idempotency_key K]",
+       "       [--regressor_precision float|int8] [--label_model_renders N]\n"
+       "       [--label_model_blend F] [--detach] [--idempotency_key K]",
        "Motion capture of one video (a file, uploaded first, or an uploaded video id) on\n"
        "an avatar (default: the template head). Waits and downloads performance.glb to -o;\n"
        "--detach prints the job id as the last line and exits. --solver: regressor\n"
@@ -123,11 +123,13 @@ std::vector<CommandDef> Commands() {
        "segmentation decoder in int8; default: the server's).\n"
        "--label_model_renders N: renders of the avatar on which the model behind the\n"
        "regressor's pseudo-label weights is trained (default 0: the server's, 3000; -1: off,\n"
-       "the landmark solver's weights).",
+       "the landmark solver's weights).\n"
+       "--label_model_blend F: how far the regressor's 52 weights move toward that model's\n"
+       "answer for each frame, in (0, 1] (default 0: the server's; -1: none).",
        {{"avatar", "o", "solver", "extract_fps", "synthetic_samples", "train_steps",
          "regressor_steps", "smooth", "marker_calibration_renders",
          "inverse_rendering_landmark_weight", "regressor_precision", "label_model_renders",
-         "idempotency_key"},
+         "label_model_blend", "idempotency_key"},
         {"detach"}},
        [](const cli::ParsedArgs& a) -> absl::StatusOr<Action> {
          RETURN_IF_ERROR(Expect(a, "track", 1, 1, "track VIDEO [flags]"));
@@ -155,6 +157,8 @@ std::vector<CommandDef> Commands() {
          o.motion.set_regressor_precision(a.Get("regressor_precision"));
          ASSIGN_OR_RETURN(int64_t label_renders, a.GetInt("label_model_renders", 0));
          o.motion.set_label_model_renders(static_cast<int32_t>(label_renders));
+         ASSIGN_OR_RETURN(double blend, a.GetDouble("label_model_blend", 0));
+         o.motion.set_label_model_blend(blend);
          RETURN_IF_ERROR(o.Validate());
          return Action([o](AvatarClient& c, const Terminal& t) { return RunTrack(c, o, t); });
        }});

@@ -69,6 +69,9 @@ absl::Status RegressorOptions::Validate() const {
     return Invalid(absl::StrCat("shared_statistics_columns = ", shared_statistics_columns,
                                 " must be >= 0"));
   }
+  if (shared_columns_of_landmarks && (!landmark_inputs || shared_statistics_columns == 0)) {
+    return Invalid("shared_columns_of_landmarks needs landmark_inputs and shared_statistics_columns > 0");
+  }
   if (!std::isfinite(real_embedding_noise) || real_embedding_noise < 0) {
     return Invalid(
         absl::StrCat("real_embedding_noise = ", real_embedding_noise, " must be >= 0"));

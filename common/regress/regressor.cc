@@ -194,6 +194,17 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
         "Regressor::Train: shared_statistics_columns = ", options.shared_statistics_columns,
         " is more than the embedding's ", synthetic_embeddings.cols(), " columns"));
   }
+  if (options.shared_columns_of_landmarks) {
+    // Its shape, once, on the first synthetic rows (training calls it on every noised batch).
+    const std::vector<NormalizedLandmarks> probe = {synthetic[0].landmarks};
+    absl::StatusOr<Eigen::MatrixXf> v = options.shared_columns_of_landmarks(probe);
+    if (!v.ok()) return v.status();
+    if (v->rows() != 1 || v->cols() != options.shared_statistics_columns) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "Regressor::Train: shared_columns_of_landmarks gives ", v->rows(), "x", v->cols(),
+          " for one landmark set, expected 1x", options.shared_statistics_columns));
+    }
+  }
   auto impl = std::make_unique<Impl>();
   impl->num_threads = options.num_threads;
   absl::StatusOr<TrainingReport> report = absl::InternalError("not run");
@@ -293,6 +304,8 @@ absl::StatusOr<std::unique_ptr<Regressor>> Regressor::Train(
         torch::tensor(neighbours, torch::kLong).view({-1, 2});
     d.real_e = real.empty() ? re : nets.Standardize(re, /*real=*/true);
     report = RunStages(nets, d, cancel, progress);
+    // Training only: what it captured need not outlive Train.
+    nets.options.shared_columns_of_landmarks = nullptr;
     for (auto& p : nets.landmark->parameters()) p.requires_grad_(false);
     for (auto& p : nets.PoseJawExpressionParameters()) p.requires_grad_(false);
   }));

@@ -8,6 +8,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -76,6 +77,17 @@ struct RegressorOptions {
   // rows keep the synthetic statistics on them, as on the landmark columns. At most the
   // embedding's width (Train: INVALID_ARGUMENT). Training only; the statistics are stored.
   int shared_statistics_columns = 0;
+  // The shared_statistics_columns as a function of a row's landmarks (another model's
+  // estimate from them, e.g. a label model's 52 weights): one row of that many values per
+  // landmark set. With landmark_inputs, each training batch whose landmark columns get
+  // noise (landmark_input_noise_iod, real_landmark_input_noise_scale) has those columns
+  // recomputed from its noised landmarks, so they carry the detector's noise as the landmark
+  // columns do; computed once from the exact landmarks they are exact where the landmark
+  // columns are not, and the MLPs learn to follow them, detector noise and all. Empty: the
+  // columns as given. Needs landmark_inputs and shared_statistics_columns > 0 (Validate).
+  // Training only (not stored); called from the training thread.
+  std::function<absl::StatusOr<Eigen::MatrixXf>(const std::vector<NormalizedLandmarks>&)>
+      shared_columns_of_landmarks;
   // Each MLP input row is the embedding followed by the frame's 68 normalised landmarks
   // (136 columns: x0, y0, x1, ...): SyntheticExample::landmarks on synthetic rows, the
   // detector's RealExample::landmarks on real rows, and the detector's landmarks passed to

@@ -953,6 +953,86 @@ TEST_F(NoisyDetectorToy, TrainingWithTheDetectorsNoiseDampsItsJitter) {
   EXPECT_LT(mb.weight_rmse, 1.05 * ma.weight_rmse);
 }
 
+// shared_columns_of_landmarks: the last columns are another model's answer from the
+// landmarks (here a least-squares read-out of the 52 weights, fitted on the exact synthetic
+// landmarks, as the label model reads dlib's). Computed once from the exact landmarks while
+// the landmark columns get the detector's noise, they are the one exact input; the MLPs
+// follow them and, on a still face, their noise. Recomputed from each batch's noised
+// landmarks they carry that noise, and the MLPs lean on the embedding as well.
+TEST_F(NoisyDetectorToy, ColumnsDerivedFromNoisedLandmarksDampTheirJitter) {
+  const int n = static_cast<int>(syn_.size());
+  Eigen::MatrixXf x(n, 2 * kNumLandmarks + 1), y(n, kNumControls);
+  for (int i = 0; i < n; ++i) {
+    x.row(i) << Eigen::Map<const Eigen::RowVectorXf>(syn_[i].landmarks.data(), 2 * kNumLandmarks),
+        1.f;
+    y.row(i) = syn_[i].weights.transpose();
+  }
+  const Eigen::MatrixXf readout =
+      (x.transpose() * x + 1e-3f * Eigen::MatrixXf::Identity(x.cols(), x.cols()))
+          .ldlt()
+          .solve(x.transpose() * y);
+  int calls = 0;
+  const auto teacher = [&](const std::vector<NormalizedLandmarks>& l) -> absl::StatusOr<Eigen::MatrixXf> {
+    ++calls;
+    Eigen::MatrixXf out(static_cast<int>(l.size()), kNumControls);
+    for (size_t i = 0; i < l.size(); ++i) {
+      Eigen::RowVectorXf row(2 * kNumLandmarks + 1);
+      row << Eigen::Map<const Eigen::RowVectorXf>(l[i].data(), 2 * kNumLandmarks), 1.f;
+      out.row(static_cast<int>(i)) = row * readout;
+    }
+    return out;
+  };
+  const auto with_teacher = [&](const Embeddings& e, const std::vector<NormalizedLandmarks>& l) {
+    Embeddings out(e.rows(), e.cols() + kNumControls);
+    out << e, *teacher(l);
+    return out;
+  };
+  const Embeddings syn_e = with_teacher(syn_e_, LandmarksOf(syn_));
+  const Embeddings still_e = with_teacher(still_e_, still_);
+  const Embeddings test_e = with_teacher(test_e_, detected_);
+  RegressorOptions o = exact_;
+  o.landmark_input_noise_iod = noise_iod_;
+  o.shared_statistics_columns = kNumControls;
+  auto fixed = Regressor::Train(syn_e, syn_, Embeddings(), {}, o);
+  calls = 0;
+  o.shared_columns_of_landmarks = teacher;
+  auto derived = Regressor::Train(syn_e, syn_, Embeddings(), {}, o);
+  ASSERT_TRUE(fixed.ok()) << fixed.status();
+  ASSERT_TRUE(derived.ok()) << derived.status();
+  // Once to check its shape, then once per stage-1 batch (stage 3 is off here).
+  EXPECT_EQ(calls, 1 + o.stage1_steps);
+  const auto spread = [&](const Regressor& model) {
+    const std::vector<Prediction> p = *model.Predict(still_e, still_);
+    Eigen::VectorXf mean = Eigen::VectorXf::Zero(kNumControls);
+    for (const Prediction& q : p) mean += q.weights / kStill;
+    double s = 0;
+    for (const Prediction& q : p) s += (q.weights - mean).squaredNorm();
+    return std::sqrt(s / (kStill * kNumControls));
+  };
+  const double sf = spread(**fixed), sd = spread(**derived);
+  const Metrics mf = Evaluate(*(*fixed)->Predict(test_e, detected_), test_);
+  const Metrics md = Evaluate(*(*derived)->Predict(test_e, detected_), test_);
+  std::cout << "teacher columns exact: still-face spread " << sf << "; noisy test " << mf
+            << "\nrecomputed from the noised landmarks: still-face spread " << sd << "; " << md
+            << "\n";
+  // Measured: spread 0.056 -> 0.024; on the noisy test frames jaw MAE 0.0319 -> 0.0274,
+  // weight RMSE 0.085 -> 0.076.
+  EXPECT_LT(sd, 0.8 * sf);
+  EXPECT_LT(md.jaw_mae, 1.05 * mf.jaw_mae);
+  // The trained model forgets the callback (what it captured need not outlive Train).
+  EXPECT_FALSE((*derived)->options().shared_columns_of_landmarks);
+
+  // A callback of the wrong width is refused before training; its own error comes back.
+  o.shared_columns_of_landmarks = [](const std::vector<NormalizedLandmarks>& l)
+      -> absl::StatusOr<Eigen::MatrixXf> { return Eigen::MatrixXf::Zero(l.size(), 3); };
+  auto narrow = Regressor::Train(syn_e, syn_, Embeddings(), {}, o);
+  EXPECT_EQ(narrow.status().code(), absl::StatusCode::kInvalidArgument) << narrow.status();
+  o.shared_columns_of_landmarks = [](const std::vector<NormalizedLandmarks>&)
+      -> absl::StatusOr<Eigen::MatrixXf> { return absl::FailedPreconditionError("no model"); };
+  EXPECT_EQ(Regressor::Train(syn_e, syn_, Embeddings(), {}, o).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
 // real_landmark_input_noise_scale: real frames whose pseudo-labels follow their detections'
 // noise (a landmark fit's answers do: here truth plus a fixed linear map of the detection
 // error). Stage 3 fitting them teaches the MLPs to follow that noise; fresh noise on the real
@@ -1126,6 +1206,11 @@ TEST(RegressorOptionsTest, ValidateNamesTheBadField) {
        "real_landmark_input_noise_scale = -1 must be >= 0"},
       {[](RegressorOptions& o) { o.shared_statistics_columns = -1; },
        "shared_statistics_columns = -1 must be >= 0"},
+      {[](RegressorOptions& o) {
+         o.shared_columns_of_landmarks = [](const std::vector<NormalizedLandmarks>& l)
+             -> absl::StatusOr<Eigen::MatrixXf> { return Eigen::MatrixXf::Zero(l.size(), 1); };
+       },
+       "shared_columns_of_landmarks needs landmark_inputs and shared_statistics_columns > 0"},
       {[](RegressorOptions& o) { o.real_embedding_noise = -0.5; },
        "real_embedding_noise = -0.5 must be >= 0"},
       {[](RegressorOptions& o) { o.real_interpolation_fraction = 1.5; },

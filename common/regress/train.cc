@@ -9,6 +9,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "absl/strings/str_format.h"
 
@@ -116,12 +119,41 @@ class Runner {
   // of its deviations on the landmark columns.
   torch::Tensor Rows(const torch::Tensor& e, const torch::Tensor& noise, const torch::Tensor& i) {
     torch::Tensor rows = e.index_select(0, i);
-    if (noise.defined()) {
-      const torch::Tensor sd = noise.index_select(0, i);
-      rows.narrow(1, rows.size(1) - kLandmarkDim, kLandmarkDim)
-          .add_(torch::randn(sd.sizes(), gen_, sd.options()) * sd);
-    }
+    if (noise.defined()) AddLandmarkNoise(rows, noise.index_select(0, i));
     return rows;
+  }
+  // Noise of deviations sd on the landmark columns of rows, then the shared columns
+  // recomputed from the noised landmarks (RegressorOptions::shared_columns_of_landmarks).
+  void AddLandmarkNoise(torch::Tensor& rows, const torch::Tensor& sd) {
+    rows.narrow(1, rows.size(1) - kLandmarkDim, kLandmarkDim)
+        .add_(torch::randn(sd.sizes(), gen_, sd.options()) * sd);
+    if (o_.shared_columns_of_landmarks) RecomputeSharedColumns(rows);
+  }
+  // Both the landmark and the shared columns are standardised by the synthetic statistics
+  // on either domain. A failing or misshapen callback throws (Train reports it as INTERNAL;
+  // Train has checked its shape on the synthetic set first).
+  void RecomputeSharedColumns(torch::Tensor& rows) {
+    const int64_t d = rows.size(1), n = rows.size(0), s = o_.shared_statistics_columns;
+    const int64_t lm = d - kLandmarkDim, first = lm - s;
+    const torch::Tensor& mean = nets_.embedding_mean;
+    const torch::Tensor& sd = nets_.embedding_std;
+    const torch::Tensor m = (rows.narrow(1, lm, kLandmarkDim) * sd.narrow(0, lm, kLandmarkDim) +
+                             mean.narrow(0, lm, kLandmarkDim))
+                                .contiguous();
+    std::vector<NormalizedLandmarks> landmarks(static_cast<size_t>(n));
+    const float* mp = m.data_ptr<float>();
+    for (int64_t k = 0; k < n; ++k) {
+      std::copy(mp + k * kLandmarkDim, mp + (k + 1) * kLandmarkDim, landmarks[k].data());
+    }
+    absl::StatusOr<Eigen::MatrixXf> v = o_.shared_columns_of_landmarks(landmarks);
+    if (!v.ok()) throw std::runtime_error(v.status().ToString());
+    if (v->rows() != n || v->cols() != s) {
+      throw std::runtime_error(absl::StrFormat("shared_columns_of_landmarks gave %dx%d for %dx%d",
+                                               v->rows(), v->cols(), n, s));
+    }
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> row_major = *v;
+    const torch::Tensor t = torch::from_blob(row_major.data(), {n, s}, torch::kFloat);
+    rows.narrow(1, first, s).copy_((t - mean.narrow(0, first, s)) / sd.narrow(0, first, s));
   }
 
   // Real rows i for stage 3: Rows() with the real landmark noise, and the embedding
@@ -171,11 +203,7 @@ class Runner {
     };
     // The landmark noise of the first frame of each pair (the two are neighbours).
     torch::Tensor e = blend(d_.real_e);
-    if (d_.real_input_noise.defined()) {
-      const torch::Tensor sd = d_.real_input_noise.index_select(0, a);
-      e.narrow(1, e.size(1) - kLandmarkDim, kLandmarkDim)
-          .add_(torch::randn(sd.sizes(), gen_, sd.options()) * sd);
-    }
+    if (d_.real_input_noise.defined()) AddLandmarkNoise(e, d_.real_input_noise.index_select(0, a));
     AddEmbeddingNoise(e);
     b.e = torch::cat({b.e, e});
     b.m = torch::cat({b.m, blend(d_.real_m)});

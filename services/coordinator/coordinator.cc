@@ -334,6 +334,11 @@ absl::StatusOr<v1::Job> Coordinator::TrackMotion(const std::string& tenant,
     return absl::InvalidArgumentError(absl::StrCat(
         "label_model_renders must be -1 (off), 0 (default) or 100..20000, got ", label_renders));
   }
+  const double blend = request.options().label_model_blend();
+  if (!(blend == -1 || (blend >= 0 && blend <= 1))) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "label_model_blend must be -1 (none), 0 (default) or in (0, 1], got ", blend));
+  }
   const double irw = request.options().inverse_rendering_landmark_weight();
   if (!(irw == -1 || (irw >= 0 && irw <= 10000))) {
     return absl::InvalidArgumentError(absl::StrCat(

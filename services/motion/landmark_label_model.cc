@@ -256,14 +256,29 @@ absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::FromByte
     if (!number(&size) || size > bytes.size() - pos) return bad(absl::StrCat("member ", k, " is cut short"));
     ASSIGN_OR_RETURN(std::unique_ptr<regress::Regressor> m,
                      regress::Regressor::FromBytes(bytes.substr(pos, size), num_threads));
-    if (m->embedding_dim() != 0 || !m->reads_landmarks()) {
-      return bad(absl::StrCat("member ", k, " does not read the landmarks alone"));
-    }
     models.push_back(std::move(m));
     pos += size;
   }
   if (pos != bytes.size()) return bad("trailing bytes");
-  return std::unique_ptr<LandmarkLabelModel>(new LandmarkLabelModel(std::move(models)));
+  auto model = FromMembers(std::move(models));
+  if (!model.ok()) return bad(std::string(model.status().message()));
+  return model;
+}
+
+absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> LandmarkLabelModel::FromMembers(
+    std::vector<std::unique_ptr<regress::Regressor>> members) {
+  if (members.empty() || members.size() > 16) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("a label model has 1 to 16 members, not ", members.size()));
+  }
+  for (size_t k = 0; k < members.size(); ++k) {
+    if (members[k] == nullptr || members[k]->embedding_dim() != 0 ||
+        !members[k]->reads_landmarks()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("member ", k, " does not read the landmarks alone"));
+    }
+  }
+  return std::unique_ptr<LandmarkLabelModel>(new LandmarkLabelModel(std::move(members)));
 }
 
 absl::StatusOr<regress::Embeddings> WithLabelModelWeights(
@@ -278,6 +293,30 @@ absl::StatusOr<regress::Embeddings> WithLabelModelWeights(
   out.leftCols(rows.cols()) = rows;
   out.rightCols(w.cols()) = w;
   return out;
+}
+
+absl::Status BlendWithLabelModelWeights(const regress::Embeddings& rows, double fraction,
+                                        std::vector<regress::Prediction>* predictions) {
+  if (!(fraction >= 0 && fraction <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("label model blend ", fraction, " is not in [0, 1]"));
+  }
+  if (predictions->size() != static_cast<size_t>(rows.rows()) ||
+      rows.cols() < motion::kNumWeights) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("BlendWithLabelModelWeights: ", predictions->size(), " predictions for ",
+                     rows.rows(), " rows of ", rows.cols(), " columns"));
+  }
+  const float f = static_cast<float>(fraction);
+  for (size_t i = 0; i < predictions->size(); ++i) {
+    Eigen::VectorXf& w = (*predictions)[i].weights;
+    if (w.size() != motion::kNumWeights) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("prediction ", i, " has ", w.size(), " weights, not 52"));
+    }
+    w = (1 - f) * w + f * rows.row(static_cast<Eigen::Index>(i)).tail(motion::kNumWeights).transpose();
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace avatar

@@ -92,6 +92,11 @@ class LandmarkLabelModel {
   absl::StatusOr<std::string> ToBytes() const;
   static absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> FromBytes(const std::string& bytes,
                                                                        int num_threads = 1);
+  // An ensemble of trained members, each a regressor of the landmarks alone (embedding_dim()
+  // 0 and reads_landmarks(): LandmarkLabelModelOptions' training, or a bench's); their
+  // weights are averaged. INVALID_ARGUMENT for none, more than 16, or any other member.
+  static absl::StatusOr<std::unique_ptr<LandmarkLabelModel>> FromMembers(
+      std::vector<std::unique_ptr<regress::Regressor>> members);
 
  private:
   explicit LandmarkLabelModel(std::vector<std::unique_ptr<regress::Regressor>> models)
@@ -106,6 +111,14 @@ class LandmarkLabelModel {
 absl::StatusOr<regress::Embeddings> WithLabelModelWeights(
     const LandmarkLabelModel& model, const regress::Embeddings& rows,
     const std::vector<regress::NormalizedLandmarks>& landmarks);
+
+// Moves each prediction's 52 weights toward the label model's for the same frame:
+// w <- (1 - fraction) w + fraction t, t the last 52 columns of the prediction's row of
+// `rows` as WithLabelModelWeights appended them (MotionStageOptions::label_model_blend).
+// INVALID_ARGUMENT unless fraction is in [0, 1], there is one prediction per row and the
+// rows have the 52 columns.
+absl::Status BlendWithLabelModelWeights(const regress::Embeddings& rows, double fraction,
+                                        std::vector<regress::Prediction>* predictions);
 
 }  // namespace avatar
 

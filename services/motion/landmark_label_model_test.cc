@@ -201,6 +201,92 @@ TEST_F(LandmarkLabelModelTest, BytesRoundTripAndBatchesReadTheSame) {
   }
 }
 
+// A regressor briefly trained on 16 random rows: of the landmarks alone (embedding_cols 0, a
+// label model's member) or of an embedding too.
+std::unique_ptr<regress::Regressor> TinyRegressor(uint64_t seed, int embedding_cols) {
+  std::vector<regress::SyntheticExample> syn(16);
+  for (size_t i = 0; i < syn.size(); ++i) {
+    syn[i].weights = Eigen::VectorXf::Constant(motion::kNumWeights, 0.05f * static_cast<float>(i));
+    syn[i].landmarks = (regress::NormalizedLandmarks::Random().array() + 1) / 2;
+  }
+  regress::RegressorOptions o;
+  o.landmark_inputs = true;
+  o.stage1_steps = 20;
+  o.stage2_steps = 1;
+  o.stage3_steps = 0;
+  o.num_threads = 1;
+  o.seed = seed;
+  auto r = regress::Regressor::Train(regress::Embeddings::Random(16, embedding_cols), syn,
+                                     regress::Embeddings(0, embedding_cols), {}, o);
+  return r.ok() ? *std::move(r) : nullptr;
+}
+
+// A label model of given members (what a bench builds without renders) averages their
+// weights; no member, or one that reads an embedding, is INVALID_ARGUMENT.
+TEST(LandmarkLabelModelMembersTest, AveragesItsMembersAndRefusesOthers) {
+  std::vector<std::unique_ptr<regress::Regressor>> members;
+  for (uint64_t seed : {1, 2}) {
+    members.push_back(TinyRegressor(seed, 0));
+    ASSERT_NE(members.back(), nullptr);
+  }
+  std::vector<regress::NormalizedLandmarks> probe(3);
+  for (regress::NormalizedLandmarks& l : probe) {
+    l = (regress::NormalizedLandmarks::Random().array() + 1) / 2;
+  }
+  Eigen::MatrixXf mean = Eigen::MatrixXf::Zero(3, motion::kNumWeights);
+  std::vector<Eigen::VectorXf> first;
+  for (const std::unique_ptr<regress::Regressor>& m : members) {
+    auto p = m->Predict(regress::Embeddings(3, 0), probe, regress::Regressor::Domain::kSynthetic);
+    ASSERT_TRUE(p.ok()) << p.status();
+    for (int i = 0; i < 3; ++i) {
+      mean.row(i) += 0.5f * (*p)[i].weights.transpose();
+      if (first.size() < 3) first.push_back((*p)[i].weights);
+    }
+  }
+  // The members read apart, so the mean is not either one's answer.
+  EXPECT_GT((mean.row(0).transpose() - first[0]).cwiseAbs().maxCoeff(), 1e-4f);
+  auto model = LandmarkLabelModel::FromMembers(std::move(members));
+  ASSERT_TRUE(model.ok()) << model.status();
+  absl::StatusOr<Eigen::MatrixXf> w = (*model)->Weights(probe);
+  ASSERT_TRUE(w.ok()) << w.status();
+  EXPECT_LT((*w - mean).cwiseAbs().maxCoeff(), 1e-6f);
+
+  EXPECT_EQ(LandmarkLabelModel::FromMembers({}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  std::vector<std::unique_ptr<regress::Regressor>> reads_embedding;
+  reads_embedding.push_back(TinyRegressor(1, 4));
+  ASSERT_NE(reads_embedding.back(), nullptr);
+  auto refused = LandmarkLabelModel::FromMembers(std::move(reads_embedding));
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(refused.status().message(), "member 0 does not read the landmarks alone");
+}
+
+// The solve stage's blend moves each frame's 52 weights the given fraction toward the label
+// model's (the last 52 columns of its row); the columns before them are not read. A fraction
+// outside [0, 1] or a count that does not match is INVALID_ARGUMENT, nothing changed.
+TEST(LandmarkLabelModelBlendTest, MovesTheWeightsTowardTheAppendedColumns) {
+  regress::Embeddings rows = regress::Embeddings::Constant(2, 3 + motion::kNumWeights, 7.f);
+  rows.rightCols(motion::kNumWeights).row(0).setConstant(1.f);
+  rows.rightCols(motion::kNumWeights).row(1).setConstant(0.5f);
+  rows(1, rows.cols() - 1) = 0.f;
+  std::vector<regress::Prediction> p(2);
+  p[0].weights = Eigen::VectorXf::Constant(motion::kNumWeights, 0.2f);
+  p[1].weights = Eigen::VectorXf::Constant(motion::kNumWeights, 0.9f);
+  ASSERT_TRUE(BlendWithLabelModelWeights(rows, 0.25, &p).ok());
+  EXPECT_NEAR(p[0].weights[0], 0.75 * 0.2 + 0.25 * 1.0, 1e-6);
+  EXPECT_NEAR(p[1].weights[0], 0.75 * 0.9 + 0.25 * 0.5, 1e-6);
+  EXPECT_NEAR(p[1].weights[motion::kNumWeights - 1], 0.75 * 0.9, 1e-6);
+  const std::vector<regress::Prediction> before = p;
+  for (double bad : {-0.1, 1.5, std::nan("")}) {
+    EXPECT_EQ(BlendWithLabelModelWeights(rows, bad, &p).code(), absl::StatusCode::kInvalidArgument);
+  }
+  EXPECT_EQ(BlendWithLabelModelWeights(regress::Embeddings(rows.topRows(1)), 0.5, &p).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(BlendWithLabelModelWeights(regress::Embeddings(rows.leftCols(3)), 0.5, &p).code(),
+            absl::StatusCode::kInvalidArgument);
+  for (int i = 0; i < 2; ++i) EXPECT_EQ(p[i].weights, before[i].weights);
+}
+
 // A black head shows no face: FAILED_PRECONDITION with the count, nothing trained.
 TEST_F(LandmarkLabelModelTest, AHeadWithoutAFaceFailsWithTheCount) {
   LandmarkLabelModelOptions o;

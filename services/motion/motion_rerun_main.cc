@@ -15,7 +15,8 @@
 //                [--weight_output_margin=M] [--regressor_seed=S] [--landmark_inputs=B]
 //                [--landmark_input_noise=S] [--real_landmark_input_noise_scale=S]
 //                [--real_embedding_noise=S] [--real_interpolation_fraction=F]
-//                [--regressor_reads_label_model=0|1]
+//                [--regressor_reads_label_model=0|1] [--label_model_blend=F]
+//                [--label_model_reads_noised_landmarks=0|1]
 //                [--pseudo_labels=model|fit] [--label_model_noise=S]
 //                [--label_model_renders=N] [--label_model_seed=N] [--label_model_steps=N]
 //                [--label_model_ensemble=N]
@@ -93,6 +94,13 @@ ABSL_FLAG(double, landmark_input_noise, -1,
 ABSL_FLAG(int, regressor_reads_label_model, -1,
           "1: the regressor reads the label model's weights beside the embedding "
           "(MotionStageOptions::regressor_reads_label_model), 0: not; < 0 keeps the default");
+ABSL_FLAG(int, label_model_reads_noised_landmarks, -1,
+          "1: training recomputes the label model's columns from each batch's noised landmarks "
+          "(MotionStageOptions::label_model_reads_noised_landmarks), 0: not; < 0 keeps the "
+          "default");
+ABSL_FLAG(double, label_model_blend, -1,
+          "override MotionStageOptions::label_model_blend (the fraction of the way the "
+          "regressor's 52 weights move toward the label model's; solve stage)");
 ABSL_FLAG(double, real_embedding_noise, -1,
           "override RegressorOptions::real_embedding_noise (stage 3's noise on the real rows' "
           "embedding columns, standardised units)");
@@ -256,6 +264,13 @@ absl::Status Run() {
   ro.landmark_inputs = absl::GetFlag(FLAGS_landmark_inputs);
   if (absl::GetFlag(FLAGS_regressor_reads_label_model) >= 0) {
     options.regressor_reads_label_model = absl::GetFlag(FLAGS_regressor_reads_label_model) > 0;
+  }
+  if (absl::GetFlag(FLAGS_label_model_reads_noised_landmarks) >= 0) {
+    options.label_model_reads_noised_landmarks =
+        absl::GetFlag(FLAGS_label_model_reads_noised_landmarks) > 0;
+  }
+  if (absl::GetFlag(FLAGS_label_model_blend) >= 0) {
+    options.label_model_blend = absl::GetFlag(FLAGS_label_model_blend);
   }
   if (absl::GetFlag(FLAGS_real_embedding_noise) >= 0) {
     ro.real_embedding_noise = absl::GetFlag(FLAGS_real_embedding_noise);

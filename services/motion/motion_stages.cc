@@ -254,6 +254,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     ASSIGN_OR_RETURN(label_model, LandmarkLabelModel::FromBytes(bytes, options.regressor.num_threads));
   }
   const int label_columns = label_model != nullptr ? motion::kNumWeights : 0;
+  const double blend = label_model != nullptr ? LabelModelBlend(options, *ctx.request) : 0.0;
   ASSIGN_OR_RETURN(const EmbeddingKind kind,
                    EmbeddingKindOf(regressor->embedding_dim() - label_columns, *seg_model));
   ASSIGN_OR_RETURN(MotionHead head, LoadMotionHead(ctx));
@@ -307,6 +308,9 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
     }
     if (!regressor->reads_landmarks()) landmarks.clear();
     ASSIGN_OR_RETURN(std::vector<regress::Prediction> p, regressor->Predict(e, landmarks));
+    if (label_model != nullptr && blend > 0) {
+      RETURN_IF_ERROR(BlendWithLabelModelWeights(e, blend, &p));
+    }
     chain_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     predictions.insert(predictions.end(), p.begin(), p.end());
     ctx.Report(0.1 + 0.85 * end / crops.size(),
@@ -350,6 +354,7 @@ absl::StatusOr<StageResult> SolveByRegressor(const MotionStageOptions& options,
                      {"chain_precision", seg_model->is_int8() ? "int8" : "float"},
                      {"regressor_reads_landmarks", regressor->reads_landmarks()},
                      {"regressor_reads_label_model", label_model != nullptr},
+                     {"label_model_blend", blend},
                      {"model_resolution", res},
                      {"marker_calibration", {{"applied", !calibration.IsZero()}}}});
 }
@@ -367,6 +372,12 @@ double InverseRenderingLandmarkWeight(const MotionStageOptions& options,
   const double requested = request.motion_options().inverse_rendering_landmark_weight();
   if (requested == 0) return options.inverse_rendering_landmark_weight;
   return std::max(0.0, requested);
+}
+
+double LabelModelBlend(const MotionStageOptions& options, const v1::StageRequest& request) {
+  const double requested = request.motion_options().label_model_blend();
+  if (requested == 0) return options.label_model_blend;
+  return std::clamp(requested, 0.0, 1.0);
 }
 
 std::string EffectiveSolver(const v1::StageRequest& request) {

@@ -138,6 +138,26 @@ struct MotionStageOptions {
   // 0.0598 -> 0.0575 IOD (docs/PERFORMANCE.md, session 24). false: the embedding and the
   // landmarks alone.
   bool regressor_reads_label_model = true;
+  // With regressor_reads_label_model and the regressor's landmark inputs: in training, the
+  // label model's columns of each batch are recomputed from the batch's noised landmark
+  // inputs (RegressorOptions::shared_columns_of_landmarks), so the MLPs learn that they
+  // carry the detector's noise as the landmarks do. Computed once from the exact landmarks
+  // (session 24) they were the one exact input and the MLPs followed them: on a still face
+  // the weights changed 0.041 per frame, as much as the label model's own (0.013 before
+  // session 24), and the head angle 0.29-0.32° (0.17°). With this alone the jitter is back
+  // to 0.014 / 0.15-0.18°, and the jaw to where it was before session 24; with the blend
+  // below both are between (docs/PERFORMANCE.md, session 25).
+  bool label_model_reads_noised_landmarks = true;
+  // With regressor_reads_label_model: the regressor solver's 52 weights are moved this
+  // fraction of the way toward the label model's for the frame (an average of the two
+  // models, BlendWithLabelModelWeights); the pose, and the regressor's landmarks the head is
+  // placed by, stay the regressor's. In [0, 1]; 0: the regressor's weights alone
+  // (MotionOptions.label_model_blend overrides it per job). The MLPs trained as above read
+  // the jaw with the least jitter, the label model alone with the least error (jawOpen
+  // 0.039 / 0.045 on two avatar clips, still-face weight jitter 0.041); halfway, jawOpen
+  // 0.040-0.049 in all six clip-seed runs measured (0.043-0.056 for the MLPs alone) at a
+  // still-face jitter of 0.026-0.027 per frame (docs/PERFORMANCE.md, session 25).
+  double label_model_blend = 0.5;
   // The regressor reads [E(D_S(E(I))), E(I)] instead of METHOD.md §9's E(D_S(E(I))) alone
   // (the chain computes E(I) anyway; the solve reads the kind off the trained regressor).
   // The swap's embedding hardly carries the jaw (R² 0.25 on synthetic samples, the single
@@ -179,6 +199,10 @@ std::string EffectiveSolver(const v1::StageRequest& request);
 bool RegressorInt8(const MotionStageOptions& options, const v1::StageRequest& request);
 double InverseRenderingLandmarkWeight(const MotionStageOptions& options,
                                       const v1::StageRequest& request);
+// The regressor solver's blend toward the label model (BlendWithLabelModelWeights): the
+// request's MotionOptions.label_model_blend (0: options.label_model_blend; -1: none, 0
+// returned).
+double LabelModelBlend(const MotionStageOptions& options, const v1::StageRequest& request);
 // Whether this build can run the named solver.
 bool SolverAvailable(const std::string& solver);
 

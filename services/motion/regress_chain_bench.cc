@@ -11,7 +11,11 @@
 //
 // The fourth argument is the chain's precision: 0 float, 1 D_S in int8 (DeepfakeModel::Int8,
 // the service default, MotionStageOptions::regressor_int8), 2 E and D_S in int8; the fifth
-// the streams (MotionStageOptions::chain_streams: 2, one per core, is the default here).
+// the streams (MotionStageOptions::chain_streams: 2, one per core, is the default here); the
+// sixth whether the regressor also reads its pseudo-label model's 52 weights
+// (MotionStageOptions::regressor_reads_label_model, the default since session 24: the
+// label model's LandmarkLabelModelOptions::ensemble MLPs run on each batch's landmarks
+// first, as in the solve stage).
 #include <benchmark/benchmark.h>
 
 #include <cstring>
@@ -23,6 +27,7 @@
 #include "common/deepfake/trainer.h"
 #include "common/regress/regressor.h"
 #include "common/util/torch_cpu_cache.h"
+#include "services/motion/landmark_label_model.h"
 #include "services/motion/motion_stages.h"
 #include "services/motion/regress_data.h"
 
@@ -69,34 +74,53 @@ const deepfake::DeepfakeModel& Model(int res, int precision, int threads) {
   return *m;
 }
 
+// A regressor of `dim` embedding columns (and the landmarks, as the solve stage's), briefly
+// trained; dim 0 is a label model's member.
+std::unique_ptr<regress::Regressor> BrieflyTrained(int dim, uint64_t seed) {
+  regress::Embeddings e = regress::Embeddings::Random(64, dim);
+  std::vector<regress::SyntheticExample> syn(64);
+  for (auto& s : syn) {
+    s.weights = Eigen::VectorXf::Constant(regress::kNumControls, 0.2f);
+    s.landmarks.setConstant(0.5f);
+  }
+  regress::RegressorOptions o;
+  o.landmark_inputs = dim == 0 || MotionStageOptions{}.regressor.landmark_inputs;
+  o.stage1_steps = o.stage2_steps = 1;
+  o.stage3_steps = 0;
+  o.num_threads = 1;
+  o.seed = seed;
+  auto trained = regress::Regressor::Train(e, syn, regress::Embeddings(0, dim), {}, o);
+  if (!trained.ok()) std::abort();
+  return *std::move(trained);
+}
+
 const regress::Regressor& Regressor(int dim) {
-  static auto* regressors = new std::map<int, const regress::Regressor*>;
-  const regress::Regressor*& r = (*regressors)[dim];
-  if (r != nullptr) return *r;
-  r = [dim] {
-    regress::Embeddings e = regress::Embeddings::Random(64, dim);
-    std::vector<regress::SyntheticExample> syn(64);
-    for (auto& s : syn) {
-      s.weights = Eigen::VectorXf::Constant(regress::kNumControls, 0.2f);
-      s.landmarks.setConstant(0.5f);
-    }
-    regress::RegressorOptions o;
-    o.landmark_inputs = MotionStageOptions{}.regressor.landmark_inputs;  // as the solve stage
-    o.stage1_steps = o.stage2_steps = 1;
-    o.stage3_steps = 0;
-    o.num_threads = 1;
-    auto trained = regress::Regressor::Train(e, syn, regress::Embeddings(0, dim), {}, o);
-    if (!trained.ok()) std::abort();
-    return trained->release();
-  }();
+  static auto* regressors = new std::map<int, std::unique_ptr<regress::Regressor>>;
+  std::unique_ptr<regress::Regressor>& r = (*regressors)[dim];
+  if (r == nullptr) r = BrieflyTrained(dim, 1);
   return *r;
+}
+
+// The pseudo-label model as the regress stage trains it: an ensemble of landmark-only
+// regressors of the default widths.
+const LandmarkLabelModel& LabelModel() {
+  static const LandmarkLabelModel* model = [] {
+    std::vector<std::unique_ptr<regress::Regressor>> members;
+    const LandmarkLabelModelOptions o;
+    for (int m = 0; m < o.ensemble; ++m) members.push_back(BrieflyTrained(0, o.seed + m));
+    auto made = LandmarkLabelModel::FromMembers(std::move(members));
+    if (!made.ok()) std::abort();
+    return made->release();
+  }();
+  return *model;
 }
 
 // Args: resolution, batch, embedding (0: the swap's, 1: swap and input), precision (0 float,
 // 1 int8 D_S (its 128-256-channel layers in float Winograd, the default), 2 int8 E and D_S,
 // 3 int8 D_S with no Winograd layer, as before session 19), streams (1: one chain on all
 // cores; 2: two batches at once, each on one torch thread, the solve stage's default on 2
-// cores). Frames/s = items_per_second.
+// cores), label model (0: none; 1: its weights appended to the embedding, as by default).
+// Frames/s = items_per_second.
 void BM_Chain(benchmark::State& state) {
   const int res = static_cast<int>(state.range(0));
   const int batch = static_cast<int>(state.range(1));
@@ -105,16 +129,23 @@ void BM_Chain(benchmark::State& state) {
   const int streams = static_cast<int>(state.range(4));
   const deepfake::DeepfakeModel& model =
       Model(res, static_cast<int>(state.range(3)), ChainModelThreads(streams));
+  const bool reads_label_model = state.range(5) != 0;
   const int dim = model.options().latent_dim * (kind == EmbeddingKind::kSwap ? 1 : 2);
-  const regress::Regressor& regressor = Regressor(dim);
+  const regress::Regressor& regressor =
+      Regressor(dim + (reads_label_model ? regress::kNumControls : 0));
+  const LandmarkLabelModel* label_model = reads_label_model ? &LabelModel() : nullptr;
   const std::vector<cv::Mat> crops = RandomCrops(batch * streams, res);
   regress::NormalizedLandmarks centre;
   centre.setConstant(0.5f);
   const std::vector<regress::NormalizedLandmarks> landmarks(
-      regressor.reads_landmarks() ? crops.size() : 0, centre);
+      regressor.reads_landmarks() || reads_label_model ? crops.size() : 0, centre);
   for (auto _ : state) {
     auto e = SegmentationEmbeddings(model, crops, batch, kind, streams);
     if (!e.ok()) state.SkipWithError("embedding failed");
+    if (label_model != nullptr && e.ok()) {
+      e = WithLabelModelWeights(*label_model, *e, landmarks);
+      if (!e.ok()) state.SkipWithError("label model failed");
+    }
     auto p = regressor.Predict(*e, landmarks);
     if (!p.ok()) state.SkipWithError("predict failed");
     benchmark::DoNotOptimize(p->data());
@@ -130,8 +161,8 @@ void BM_Chain(benchmark::State& state) {
       flops / 1e9 * state.iterations() * batch * streams, benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Chain)
-    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2, 3}, {1, 2}})
-    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2, 3}, {1, 2}})
+    ->ArgsProduct({{64}, {1, 8, 16, 32}, {0, 1}, {0, 1, 2, 3}, {1, 2}, {0, 1}})
+    ->ArgsProduct({{128}, {1, 4, 8, 16, 32}, {0, 1}, {0, 1, 2, 3}, {1, 2}, {0, 1}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

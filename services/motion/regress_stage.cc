@@ -330,6 +330,12 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
     ASSIGN_OR_RETURN(synth_e, WithLabelModelWeights(*label_model, synth_e, synth_m));
     ASSIGN_OR_RETURN(real_e, WithLabelModelWeights(*label_model, real_e, real_m));
     ro.shared_statistics_columns = motion::kNumWeights;
+    if (options.label_model_reads_noised_landmarks && ro.landmark_inputs) {
+      const LandmarkLabelModel* m = label_model.get();
+      ro.shared_columns_of_landmarks = [m](const std::vector<regress::NormalizedLandmarks>& l) {
+        return m->Weights(l);
+      };
+    }
   }
 
   auto progress = [&](double f, const std::string& m) { ctx.Report(0.30 + 0.68 * f, m); };
@@ -381,6 +387,7 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
        {"real_landmark_input_noise_scale",
         ro.landmark_input_noise_iod.empty() ? 0.0 : ro.real_landmark_input_noise_scale},
        {"reads_label_model", reads_label_model},
+       {"label_model_reads_noised_landmarks", static_cast<bool>(ro.shared_columns_of_landmarks)},
        {"real_embedding_noise", ro.real_embedding_noise},
        {"real_interpolation_fraction", ro.real_interpolation_fraction},
        {"chain_precision", model->is_int8() ? "int8" : "float"},

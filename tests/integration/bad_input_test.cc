@@ -251,6 +251,15 @@ TEST_F(BadInputTest, BadJobRequestsCreateNoJob) {
               std::string::npos)
         << badlabels.status();
   }
+  for (double f : {-0.5, 1.5, std::nan("")}) {
+    v1::MotionOptions blend;
+    blend.set_label_model_blend(f);
+    auto badblend = client_->TrackMotion(video->video_id(), "", blend);
+    EXPECT_EQ(badblend.status().code(), absl::StatusCode::kInvalidArgument) << f;
+    EXPECT_NE(badblend.status().message().find("label_model_blend must be -1 (none)"),
+              std::string::npos)
+        << badblend.status();
+  }
   auto badavatar = client_->TrackMotion(video->video_id(), "avt_0123456789abcdef", {});
   EXPECT_EQ(badavatar.status().code(), absl::StatusCode::kNotFound);
   auto jobs = client_->ListJobs();

@@ -141,6 +141,7 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   ro.set_regressor_steps(40);
   ro.set_marker_calibration_renders(40);
   ro.set_label_model_renders(100);
+  ro.set_label_model_blend(0.25);  // the server default is 0.5
   auto rtrack = client->TrackMotion(video->video_id(), final_job->avatar_id(), ro);
   ASSERT_TRUE(rtrack.ok()) << rtrack.status();
   auto rdone = client->Wait(rtrack->job_id());
@@ -169,6 +170,10 @@ TEST(PlatformTest, UploadCreateWatchDownload) {
   // solve stage reads it.
   EXPECT_EQ(rreport["reads_label_model"], true) << rreport.dump();
   EXPECT_EQ(rsolve["regressor_reads_label_model"], true) << rsolve.dump();
+  // Training recomputed those columns from each batch's noised landmarks, and the solve moved
+  // the weights the job's fraction of the way toward the model's.
+  EXPECT_EQ(rreport["label_model_reads_noised_landmarks"], true) << rreport.dump();
+  EXPECT_EQ(rsolve["label_model_blend"], 0.25) << rsolve.dump();
   EXPECT_GT(rsolve["frames_with_face"].get<int>(), 0);
 }
 
