@@ -125,7 +125,8 @@ std::vector<CommandDef> Commands() {
        "regressor's pseudo-label weights is trained (default 0: the server's, 3000; -1: off,\n"
        "the landmark solver's weights).\n"
        "--label_model_blend F: how far the regressor's 52 weights move toward that model's\n"
-       "answer for each frame, in (0, 1] (default 0: the server's; -1: none).",
+       "answer for each frame, in (0, 1] (default 0: the server's, 0.5; -1: none, the\n"
+       "MLPs' weights alone).",
        {{"avatar", "o", "solver", "extract_fps", "synthetic_samples", "train_steps",
          "regressor_steps", "smooth", "marker_calibration_renders",
          "inverse_rendering_landmark_weight", "regressor_precision", "label_model_renders",

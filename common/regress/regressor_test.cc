@@ -910,9 +910,11 @@ class NoisyDetectorToy : public ::testing::Test {
     return m;
   }
 
-  // RMS deviation of the 52 weights from their mean over the still face's frames.
-  double StillSpread(const Regressor& model) {
-    const std::vector<Prediction> p = *model.Predict(still_e_, still_);
+  // RMS deviation of the 52 weights from their mean over the still face's frames (their
+  // embeddings still_e_, or `embeddings` with columns of its own).
+  double StillSpread(const Regressor& model, const Embeddings* embeddings = nullptr) {
+    const std::vector<Prediction> p =
+        *model.Predict(embeddings != nullptr ? *embeddings : still_e_, still_);
     Eigen::VectorXf mean = Eigen::VectorXf::Zero(kNumControls);
     for (const Prediction& x : p) mean += x.weights / kStill;
     double spread = 0;
@@ -1001,15 +1003,7 @@ TEST_F(NoisyDetectorToy, ColumnsDerivedFromNoisedLandmarksDampTheirJitter) {
   ASSERT_TRUE(derived.ok()) << derived.status();
   // Once to check its shape, then once per stage-1 batch (stage 3 is off here).
   EXPECT_EQ(calls, 1 + o.stage1_steps);
-  const auto spread = [&](const Regressor& model) {
-    const std::vector<Prediction> p = *model.Predict(still_e, still_);
-    Eigen::VectorXf mean = Eigen::VectorXf::Zero(kNumControls);
-    for (const Prediction& q : p) mean += q.weights / kStill;
-    double s = 0;
-    for (const Prediction& q : p) s += (q.weights - mean).squaredNorm();
-    return std::sqrt(s / (kStill * kNumControls));
-  };
-  const double sf = spread(**fixed), sd = spread(**derived);
+  const double sf = StillSpread(**fixed, &still_e), sd = StillSpread(**derived, &still_e);
   const Metrics mf = Evaluate(*(*fixed)->Predict(test_e, detected_), test_);
   const Metrics md = Evaluate(*(*derived)->Predict(test_e, detected_), test_);
   std::cout << "teacher columns exact: still-face spread " << sf << "; noisy test " << mf

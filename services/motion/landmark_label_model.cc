@@ -307,13 +307,15 @@ absl::Status BlendWithLabelModelWeights(const regress::Embeddings& rows, double 
         absl::StrCat("BlendWithLabelModelWeights: ", predictions->size(), " predictions for ",
                      rows.rows(), " rows of ", rows.cols(), " columns"));
   }
+  for (size_t i = 0; i < predictions->size(); ++i) {
+    if ((*predictions)[i].weights.size() != motion::kNumWeights) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "prediction ", i, " has ", (*predictions)[i].weights.size(), " weights, not 52"));
+    }
+  }
   const float f = static_cast<float>(fraction);
   for (size_t i = 0; i < predictions->size(); ++i) {
     Eigen::VectorXf& w = (*predictions)[i].weights;
-    if (w.size() != motion::kNumWeights) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("prediction ", i, " has ", w.size(), " weights, not 52"));
-    }
     w = (1 - f) * w + f * rows.row(static_cast<Eigen::Index>(i)).tail(motion::kNumWeights).transpose();
   }
   return absl::OkStatus();

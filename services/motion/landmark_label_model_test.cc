@@ -284,6 +284,11 @@ TEST(LandmarkLabelModelBlendTest, MovesTheWeightsTowardTheAppendedColumns) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(BlendWithLabelModelWeights(regress::Embeddings(rows.leftCols(3)), 0.5, &p).code(),
             absl::StatusCode::kInvalidArgument);
+  std::vector<regress::Prediction> short_second = p;
+  short_second[1].weights.resize(3);
+  EXPECT_EQ(BlendWithLabelModelWeights(rows, 0.5, &short_second).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(short_second[0].weights, before[0].weights);
   for (int i = 0; i < 2; ++i) EXPECT_EQ(p[i].weights, before[i].weights);
 }
 
