@@ -321,13 +321,15 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
                    EmbedWithProgress(*model, real_crops, kind, streams, ctx, 0.20, 0.30,
                                      "video frames"));
 
+  // The synthetic samples' landmark labels: the label model's input, and the scoring's below.
+  std::vector<regress::NormalizedLandmarks> synth_landmarks;
+  for (const regress::SyntheticExample& s : synth) synth_landmarks.push_back(s.landmarks);
   // The label model's weights as inputs beside the embedding.
   const bool reads_label_model = options.regressor_reads_label_model && label_model != nullptr;
   if (reads_label_model) {
-    std::vector<regress::NormalizedLandmarks> synth_m, real_m;
-    for (const regress::SyntheticExample& s : synth) synth_m.push_back(s.landmarks);
+    std::vector<regress::NormalizedLandmarks> real_m;
     for (const regress::RealExample& r : real) real_m.push_back(r.landmarks);
-    ASSIGN_OR_RETURN(synth_e, WithLabelModelWeights(*label_model, synth_e, synth_m));
+    ASSIGN_OR_RETURN(synth_e, WithLabelModelWeights(*label_model, synth_e, synth_landmarks));
     ASSIGN_OR_RETURN(real_e, WithLabelModelWeights(*label_model, real_e, real_m));
     ro.shared_statistics_columns = motion::kNumWeights;
     if (options.label_model_reads_noised_landmarks && ro.landmark_inputs) {
@@ -359,8 +361,6 @@ absl::StatusOr<StageResult> RunRegressStage(const MotionStageOptions& options,
   }
   // Its fit on the synthetic training samples: what it reads where the swap is perfect.
   ctx.Report(0.99, "scoring the synthetic fit");
-  std::vector<regress::NormalizedLandmarks> synth_landmarks;
-  for (const regress::SyntheticExample& s : synth) synth_landmarks.push_back(s.landmarks);
   ASSIGN_OR_RETURN(std::vector<regress::Prediction> synth_pred,
                    regressor->Predict(synth_e, synth_landmarks,
                                       regress::Regressor::Domain::kSynthetic));
